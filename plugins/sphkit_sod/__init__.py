@@ -1,0 +1,16 @@
+"""Shock-tube scenarios for sphkit: the course report's tube, Sod's, any Riemann problem.
+
+Registered through the ``sphkit.scenarios`` entry-point group:
+
+* ``shock-tube`` -- the report's set-up (Liu & Liu 2003): 320 + 80 equal-mass
+  particles, h = 0.015, RK4 with dt = 0.005 for 40 steps to t = 0.2;
+* ``sod`` -- Sod's problem on PySPH's example set-up (x in [-0.5, 0.5],
+  t = 0.15), adaptive h and the leapfrog with adaptive step, fixed buffer
+  particles beyond the ends.
+
+Both accept any left/right states, so any Riemann problem (Toro's tests
+included, see ``preset``) runs through the same code.
+"""
+from .shocktube import LiuLiuShockTube, ShockTube, SodShockTube, PRESETS
+
+__all__ = ["ShockTube", "LiuLiuShockTube", "SodShockTube", "PRESETS"]

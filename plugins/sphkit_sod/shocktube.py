@@ -1,0 +1,220 @@
+"""The shock-tube scenario (any 1D Riemann problem of an ideal gas)."""
+from __future__ import annotations
+
+import numpy as np
+
+from sphkit import (IdealGas, MonaghanViscosity, Particles, Simulation, TimestepPolicy,
+                    get_kernel, get_integrator)
+from sphkit.errors import ParameterError
+from sphkit.scenarios import Param, Scenario
+from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
+
+#: named Riemann problems: (rho, v, p) left, right
+PRESETS = {
+    "liu-liu": ((1.0, 0.0, 1.0), (0.25, 0.0, 0.1795)),
+    "sod": ((1.0, 0.0, 1.0), (0.125, 0.0, 0.1)),
+    "toro2": ((1.0, -2.0, 0.4), (1.0, 2.0, 0.4)),
+    "toro3": ((1.0, 0.0, 1000.0), (1.0, 0.0, 0.01)),
+    "toro4": ((1.0, 0.0, 0.01), (1.0, 0.0, 100.0)),
+    "toro5": ((5.99924, 19.5975, 460.894), (5.99242, -6.19633, 46.0950)),
+}
+
+
+def _common_params(**defaults):
+    p = {
+        "preset": Param("custom", "", "named left/right states; 'custom' uses rho_l ... p_r",
+                        choices=("custom",) + tuple(PRESETS)),
+        "rho_l": Param(1.0, "", "left density"),
+        "v_l": Param(0.0, "", "left velocity"),
+        "p_l": Param(1.0, "", "left pressure"),
+        "rho_r": Param(0.25, "", "right density"),
+        "v_r": Param(0.0, "", "right velocity"),
+        "p_r": Param(0.1795, "", "right pressure"),
+        "gamma": Param(1.4, "", "adiabatic index of the ideal gas"),
+        "x_min": Param(-0.6, "length", "left end of the tube"),
+        "x_max": Param(0.6, "length", "right end of the tube"),
+        "x0": Param(0.0, "length", "position of the membrane"),
+        "n_left": Param(320, "", "particles left of the membrane (the right side gets "
+                        "equal-mass particles)"),
+        "smoothing": Param("constant", "", "constant h, or h = eta m/rho solved with the "
+                           "density (grad-h scheme)", choices=("constant", "adaptive")),
+        "h": Param(0.015, "length", "smoothing length for smoothing=constant; 0 = "
+                   "h_factor times the coarser spacing"),
+        "h_factor": Param(1.2, "", "eta in h = eta m/rho (adaptive) or h/dx (h = 0)"),
+        "kernel": Param("cubic", "", "smoothing kernel",
+                        choices=("cubic", "wendland2", "wendland4", "quintic")),
+        "integrator": Param("rk4", "", "time integrator",
+                            choices=("rk4", "leapfrog", "heun", "euler", "solve_ivp")),
+        "dt": Param(0.005, "time", "fixed step; 0 = adaptive (CFL + force criteria)"),
+        "cfl": Param(0.3, "", "Courant number of the adaptive step"),
+        "alpha": Param(1.0, "", "Monaghan viscosity alpha"),
+        "beta": Param(1.0, "", "Monaghan viscosity beta"),
+        "buffer": Param(True, "", "frozen buffer particles beyond both ends, as if the "
+                        "tube went on; false leaves the ends open to vacuum"),
+        "t_end": Param(0.2, "time", "end time"),
+        "n_outputs": Param(4, "", "number of output times (evenly spaced)"),
+    }
+    for k, v in defaults.items():
+        old = p[k]
+        p[k] = Param(v, old.unit, old.help, old.choices)
+    return p
+
+
+class ShockTube(Scenario):
+    """Any Riemann problem of an ideal gas in a 1D tube of equal-mass particles."""
+
+    name = "riemann"
+    description = "1D Riemann problem of an ideal gas (any left/right states)"
+    params = _common_params()
+
+    # ------------------------------------------------------------------
+    def states(self, params):
+        if params["preset"] != "custom":
+            return PRESETS[params["preset"]]
+        return ((params["rho_l"], params["v_l"], params["p_l"]),
+                (params["rho_r"], params["v_r"], params["p_r"]))
+
+    def check(self, params):
+        (rl, vl, pl), (rr, vr, pr) = self.states(params)
+        for name, val in (("rho_l", rl), ("rho_r", rr)):
+            if not val > 0:
+                raise ParameterError(f"{name} = {val!r}; expected > 0")
+        for name, val in (("p_l", pl), ("p_r", pr)):
+            if not val >= 0:
+                raise ParameterError(f"{name} = {val!r}; expected >= 0")
+        if not params["x_min"] < params["x0"] < params["x_max"]:
+            raise ParameterError(f"need x_min < x0 < x_max; got {params['x_min']}, "
+                                 f"{params['x0']}, {params['x_max']}")
+        if params["n_left"] < 4:
+            raise ParameterError(f"n_left = {params['n_left']}; expected >= 4")
+        if params["dt"] < 0:
+            raise ParameterError(f"dt = {params['dt']}; expected >= 0 (0 = adaptive)")
+        if params["h"] < 0 or params["h_factor"] <= 0:
+            raise ParameterError(f"h = {params['h']}, h_factor = {params['h_factor']}; "
+                                 "expected h >= 0 and h_factor > 0")
+
+    def spacing(self, params):
+        (rl, _, _), (rr, _, _) = self.states(params)
+        dxl = (params["x0"] - params["x_min"]) / params["n_left"]
+        return dxl, dxl * rl / rr
+
+    def initial_particles(self, params) -> Particles:
+        (rl, vl, pl), (rr, vr, pr) = self.states(params)
+        eos = IdealGas(params["gamma"])
+        x0, xmin, xmax = params["x0"], params["x_min"], params["x_max"]
+        dxl, dxr = self.spacing(params)
+        nl = params["n_left"]
+        nr = int(round((xmax - x0) / dxr))
+        xl = x0 - dxl * (np.arange(nl)[::-1] + 0.5)
+        xr = x0 + dxr * (np.arange(nr) + 0.5)
+        h = self.smoothing_lengths(params, nl, nr)
+        x = np.concatenate([xl, xr])
+        rho = np.concatenate([np.full(nl, rl), np.full(nr, rr)])
+        v = np.concatenate([np.full(nl, vl), np.full(nr, vr)])
+        p = np.concatenate([np.full(nl, pl), np.full(nr, pr)])
+        fixed = np.zeros(x.size, dtype=bool)
+        if params["buffer"]:
+            hmax = float(h.max())
+            reach = 2.0 * get_kernel(params["kernel"], 1).support * hmax
+            nbl = int(np.ceil(reach / dxl))
+            nbr = int(np.ceil(reach / dxr))
+            bl = xl[0] - dxl * (np.arange(nbl)[::-1] + 1)
+            br = xr[-1] + dxr * (np.arange(nbr) + 1)
+            x = np.concatenate([bl, x, br])
+            rho = np.concatenate([np.full(nbl, rl), rho, np.full(nbr, rr)])
+            v = np.concatenate([np.full(nbl, vl), v, np.full(nbr, vr)])
+            p = np.concatenate([np.full(nbl, pl), p, np.full(nbr, pr)])
+            h = np.concatenate([np.full(nbl, h[0]), h, np.full(nbr, h[-1])])
+            fixed = np.concatenate([np.ones(nbl, bool), fixed, np.ones(nbr, bool)])
+        m = np.full(x.size, dxl * rl)
+        u = eos.internal_energy(rho, p)
+        return Particles(x=x, v=v, m=m, u=u, h=h, rho=rho, fixed=fixed)
+
+    def smoothing_lengths(self, params, nl, nr):
+        dxl, dxr = self.spacing(params)
+        if params["smoothing"] == "adaptive":
+            return np.concatenate([np.full(nl, params["h_factor"] * dxl),
+                                   np.full(nr, params["h_factor"] * dxr)])
+        h = params["h"] or params["h_factor"] * max(dxl, dxr)
+        return np.full(nl + nr, h)
+
+    def build(self, params):
+        from sphkit.smoothing import ConstantH
+
+        particles = self.initial_particles(params)
+        kernel = get_kernel(params["kernel"], 1)
+        dt = params["dt"] or None
+        integ = params["integrator"]
+        integrator = get_integrator(integ) if integ == "solve_ivp" else get_integrator(integ, dt=dt)
+        if params["smoothing"] == "adaptive":
+            from sphkit.smoothing import AdaptiveH
+            smoothing = AdaptiveH(eta=params["h_factor"])
+        else:
+            smoothing = ConstantH()
+        policy = TimestepPolicy(constraints=(CFL(params["cfl"]), ForceCriterion(),
+                                             EnergyCriterion()))
+        sim = Simulation(particles=particles, kernel=kernel, eos=IdealGas(params["gamma"]),
+                         viscosity=MonaghanViscosity(alpha=params["alpha"], beta=params["beta"]),
+                         integrator=integrator, timestep=policy, smoothing=smoothing,
+                         reference=self.reference_function(params), name=self.name)
+        return sim
+
+    def solver(self, params):
+        from sphkit.analysis.riemann import ExactRiemannSolver
+
+        left, right = self.states(params)
+        return ExactRiemannSolver(left, right, gamma=params["gamma"], x0=params["x0"])
+
+    def reference_function(self, params):
+        """Exact solution at the particles; NaN where the tube's open ends reach.
+
+        Without buffer particles the free ends launch rarefactions of their
+        own that the infinite-tube Riemann solution does not contain; the
+        reference is then defined only where they cannot have arrived:
+        farther than ``c t + 2 support h`` from an end.
+        """
+        solver = self.solver(params)
+        (rl, vl, pl), (rr, vr, pr) = self.states(params)
+        g = params["gamma"]
+        cl, cr = np.sqrt(g * pl / rl), np.sqrt(g * pr / rr)
+        xmin, xmax, buffered = params["x_min"], params["x_max"], params["buffer"]
+        support = get_kernel(params["kernel"], 1).support
+
+        def reference(t, particles):
+            x = particles.x[:, 0]
+            out = solver.sample(x, t)
+            if not buffered:
+                hs = support * float(particles.h.max())
+                bad = (x < xmin + (cl + abs(vl)) * t + 2 * hs) | \
+                      (x > xmax - (cr + abs(vr)) * t - 2 * hs)
+                out = {k: np.where(bad, np.nan, np.asarray(val, float)) for k, val in out.items()}
+            return out
+
+        return reference
+
+    def figures(self, recorder, params, directory):
+        from sphkit.plotting import shock_tube_figure
+
+        path = shock_tube_figure(recorder, self.solver(params), directory,
+                                 title=self.name if params["preset"] == "custom" else f"{self.name}: {params['preset']}")
+        return [path]
+
+
+class LiuLiuShockTube(ShockTube):
+    """The course report's tube (Liu & Liu 2003): 400 particles, RK4, dt = 0.005, t = 0.2."""
+
+    name = "shock-tube"
+    description = ("the course report's shock tube (Liu & Liu 2003): 320 + 80 particles, "
+                   "RK4, t = 0.2")
+    params = _common_params()
+
+
+class SodShockTube(ShockTube):
+    """Sod's problem on PySPH's example set-up: x in [-0.5, 0.5], t = 0.15."""
+
+    name = "sod"
+    description = ("Sod's shock tube (Toro test 1) on PySPH's set-up, adaptive h, "
+                   "leapfrog with adaptive step, t = 0.15")
+    params = _common_params(rho_r=0.125, p_r=0.1, x_min=-0.5, x_max=0.5, n_left=320,
+                            smoothing="adaptive", h=0.0, h_factor=1.0, cfl=0.5,
+                            integrator="leapfrog", dt=0.0, t_end=0.15)

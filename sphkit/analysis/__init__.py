@@ -1,0 +1,1 @@
+"""Analysis: exact solutions, error norms, conservation."""

@@ -1,0 +1,117 @@
+"""The ``sphkit`` command line: ``list``, ``show NAME``, ``run NAME``."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["main", "run_scenario"]
+
+
+def _parse_sets(items):
+    out = {}
+    for item in items or ():
+        if "=" not in item:
+            from .errors import ParameterError
+            raise ParameterError(f"--set {item!r}: expected key=value")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def run_scenario(name, overrides=None, out=None, progress=True, figures=True, stream=None):
+    """Resolve, build and run a scenario; write its outputs; return ``(report, out_dir)``.
+
+    Writes, in ``out`` (default ``sphkit-output/NAME``): one VTU per output
+    time plus ``snapshot.pvd``, ``run.json`` (resolved parameters, components,
+    sphkit version), ``report.json`` and the scenario's figures. A run that
+    fails still writes ``report.json`` with its status and keeps every
+    snapshot it finished; the error is re-raised.
+    """
+    from . import __version__
+    from .io.atomic import write_json
+    from .observers import ProgressBar, Recorder, SnapshotObserver
+    from .scenarios import get_scenario
+
+    scenario = get_scenario(name)
+    params = scenario.resolve(overrides or {})
+    out_dir = Path(out) if out else Path("sphkit-output") / name
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sim = scenario.build(params)
+    write_json(out_dir / "run.json", {"scenario": name, "sphkit_version": __version__,
+                                      "parameters": params, "components": sim.describe(),
+                                      "n_particles": sim.particles.n,
+                                      "python": sys.version.split()[0]})
+    recorder = Recorder()
+    observers = [SnapshotObserver(out_dir), recorder]
+    if progress:
+        observers.append(ProgressBar(stream=stream or sys.stderr))
+    try:
+        report = sim.run(scenario.t_end(params), scenario.output_times(params), observers)
+    except Exception as exc:
+        rep = getattr(exc, "report", None)
+        if rep is not None:
+            rep.write_json(out_dir / "report.json")
+        raise
+    report.write_json(out_dir / "report.json")
+    if figures:
+        scenario.figures(recorder, params, out_dir)
+    return report, out_dir
+
+
+def main(argv=None) -> int:
+    from .errors import SphkitError
+
+    ap = argparse.ArgumentParser(prog="sphkit", description="Smoothed particle hydrodynamics "
+                                 "scenarios: list them, show their parameters, run them.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("list", help="installed scenarios with one-line descriptions")
+    sh = sub.add_parser("show", help="a scenario's parameters, defaults and units")
+    sh.add_argument("name")
+    rn = sub.add_parser("run", help="run a scenario")
+    rn.add_argument("name")
+    rn.add_argument("--set", dest="sets", action="append", metavar="KEY=VALUE",
+                    help="override a parameter (repeatable)")
+    rn.add_argument("--out", help="output directory (default sphkit-output/NAME)")
+    rn.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rn.add_argument("--no-figures", action="store_true", help="skip the figures")
+    args = ap.parse_args(argv)
+    try:
+        if args.cmd == "list":
+            from .scenarios import registry
+            reg = registry()
+            names = list(reg)
+            width = max((len(n) for n in names), default=0)
+            for n in names:
+                print(f"{n:<{width}}  {reg[n].description}")
+            if not names:
+                print("no scenarios installed")
+            return 0
+        if args.cmd == "show":
+            from .scenarios import get_scenario
+            sc = get_scenario(args.name)
+            print(f"{sc.name}: {sc.description}\n")
+            rows = [(k, repr(p.default), p.unit, p.help + (f" [{'|'.join(map(str, p.choices))}]"
+                                                          if p.choices else ""))
+                    for k, p in sc.params.items()]
+            w = [max(len(r[c]) for r in rows) for c in range(3)]
+            print(f"{'name':<{w[0]}}  {'default':<{w[1]}}  {'unit':<{w[2]}}  meaning")
+            for r in rows:
+                print(f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]}")
+            return 0
+        report, out_dir = run_scenario(args.name, _parse_sets(args.sets), args.out,
+                                       progress=not args.no_progress,
+                                       figures=not args.no_figures)
+        print(report.table())
+        print(f"outputs in {out_dir}/ (open snapshot.pvd in ParaView)")
+        return 0
+    except SphkitError as exc:
+        print(f"sphkit: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("sphkit: interrupted; finished snapshots are kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,275 @@
+r"""Time integrators.
+
+An integrator advances a :class:`~sphkit.simulation.Simulation` from ``t0``
+to exactly ``t1``. It talks to the simulation through four calls:
+``get_state()`` / ``set_state(x, v, u)``, ``derivatives(x, v, u, t)`` (one
+right-hand-side evaluation, returning ``(a, dudt)``), ``propose_dt()`` (the
+timestep policy on the last evaluation) and ``end_step(t, dt, info)``
+(guards, bookkeeping, observers).
+
+Runge-Kutta variants that differ only in coefficients are data: a
+:class:`ButcherTableau` subclass of :class:`ExplicitRK`.
+"""
+from __future__ import annotations
+
+import abc
+from typing import ClassVar
+
+import attrs
+import numpy as np
+
+from .errors import NumericalError, ParameterError, did_you_mean
+from .timestep import StepInfo
+
+__all__ = ["Integrator", "ExplicitRK", "RK4", "Heun", "Euler", "Leapfrog", "SolveIVP",
+           "INTEGRATORS", "get_integrator"]
+
+#: name -> Integrator subclass
+INTEGRATORS: dict[str, type["Integrator"]] = {}
+
+
+def _dt_check(instance, attribute, value):
+    if value is not None and not (np.isfinite(value) and value > 0):
+        raise ParameterError(f"{type(instance).__name__}.dt = {value!r}; expected dt > 0 "
+                             "or None for an adaptive step")
+
+
+def _remaining(t, t1):
+    return t1 - t > 1e-12 * max(1.0, abs(t1))
+
+
+@attrs.define
+class Integrator(abc.ABC):
+    """Abstract integrator."""
+
+    name: ClassVar[str] = ""
+    #: formal order of accuracy (used by the convergence tests)
+    order: ClassVar[int] = 0
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if cls.__dict__.get("name") and not getattr(cls, "__abstractmethods__", None):
+            INTEGRATORS[cls.name] = cls
+
+    @abc.abstractmethod
+    def advance(self, sim, t0: float, t1: float) -> None:
+        """Advance ``sim`` from ``t0`` to exactly ``t1``."""
+
+    def _step_size(self, sim, dt, t, t1):
+        if dt is None:
+            info = sim.propose_dt()
+        else:
+            info = StepInfo(float(dt), "fixed", -1)
+        rem = t1 - t
+        if rem <= info.dt * (1 + 1e-9):  # round-off: the last step lands on t1
+            return rem, info
+        h = info.dt
+        # avoid a sliver of a last step: split the remainder evenly
+        if t + h < t1 and t1 - (t + h) < 0.1 * h:
+            h = 0.5 * (t1 - t)
+        return h, info
+
+
+@attrs.define
+class ExplicitRK(Integrator):
+    r"""Explicit Runge-Kutta method from a Butcher tableau (class attributes
+    ``A``, ``b``, ``c``).
+
+    Parameters
+    ----------
+    dt : float or None
+        Fixed step; ``None`` asks the timestep policy before every step.
+    """
+
+    dt: float | None = attrs.field(default=None, validator=_dt_check)
+    A: ClassVar[tuple] = ()
+    b: ClassVar[tuple] = ()
+    c: ClassVar[tuple] = ()
+
+    def advance(self, sim, t0, t1):
+        t = t0
+        A, b, c = self.A, self.b, self.c
+        while _remaining(t, t1):
+            x0, v0, u0 = sim.get_state()
+            ks = []
+            a, du = sim.derivatives(x0, v0, u0, t)
+            dt, info = self._step_size(sim, self.dt, t, t1)
+            ks.append((v0, a, du))
+            for s in range(1, len(b)):
+                x, v, u = x0.copy(), v0.copy(), u0.copy()
+                for q, coef in enumerate(A[s]):
+                    if coef:
+                        kx, kv, ku = ks[q]
+                        x += dt * coef * kx
+                        v += dt * coef * kv
+                        u += dt * coef * ku
+                a, du = sim.derivatives(x, v, u, t + c[s] * dt)
+                ks.append((v, a, du))
+            x, v, u = x0.copy(), v0.copy(), u0.copy()
+            for coef, (kx, kv, ku) in zip(b, ks):
+                if coef:
+                    x += dt * coef * kx
+                    v += dt * coef * kv
+                    u += dt * coef * ku
+            sim.set_state(x, v, u)
+            t += dt
+            sim.end_step(t, dt, info)
+
+
+@attrs.define
+class RK4(ExplicitRK):
+    """Classical fourth-order Runge-Kutta (the course report's 1D choice)."""
+
+    name: ClassVar[str] = "rk4"
+    order: ClassVar[int] = 4
+    A: ClassVar[tuple] = ((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0))
+    b: ClassVar[tuple] = (1 / 6, 1 / 3, 1 / 3, 1 / 6)
+    c: ClassVar[tuple] = (0.0, 0.5, 0.5, 1.0)
+
+
+@attrs.define
+class Heun(ExplicitRK):
+    """Heun's second-order method (explicit trapezoid)."""
+
+    name: ClassVar[str] = "heun"
+    order: ClassVar[int] = 2
+    A: ClassVar[tuple] = ((), (1.0,))
+    b: ClassVar[tuple] = (0.5, 0.5)
+    c: ClassVar[tuple] = (0.0, 1.0)
+
+
+@attrs.define
+class Euler(ExplicitRK):
+    """Forward Euler, first order (a baseline, not for production)."""
+
+    name: ClassVar[str] = "euler"
+    order: ClassVar[int] = 1
+    A: ClassVar[tuple] = ((),)
+    b: ClassVar[tuple] = (1.0,)
+    c: ClassVar[tuple] = (0.0,)
+
+
+@attrs.define
+class Leapfrog(Integrator):
+    r"""Kick-drift-kick leapfrog, second order, with an adaptive global step.
+
+    .. math::
+        v^{n+1/2} = v^n + \tfrac{dt}{2} a^n,\quad x^{n+1} = x^n + dt\, v^{n+1/2},\quad
+        v^{n+1} = v^{n+1/2} + \tfrac{dt}{2} a^{n+1}
+
+    and likewise for u. The forces at :math:`n+1` are evaluated with the
+    predicted :math:`v^n + dt\,a^n`, :math:`u^n + dt\,\dot u^n` (needed by the
+    viscosity and the pressure) and reused as the first kick of the next
+    step, so each step costs one right-hand side.
+
+    Parameters
+    ----------
+    dt : float or None
+        Fixed step; ``None`` (default) uses the timestep policy.
+    """
+
+    name: ClassVar[str] = "leapfrog"
+    order: ClassVar[int] = 2
+    dt: float | None = attrs.field(default=None, validator=_dt_check)
+
+    def advance(self, sim, t0, t1):
+        t = t0
+        while _remaining(t, t1):
+            x, v, u = sim.get_state()
+            cached = sim.cached_derivatives()
+            if cached is None:
+                a, du = sim.derivatives(x, v, u, t)
+            else:
+                a, du = cached
+            dt, info = self._step_size(sim, self.dt, t, t1)
+            vh = v + 0.5 * dt * a
+            uh = u + 0.5 * dt * du
+            x = x + dt * vh
+            a1, du1 = sim.derivatives(x, v + dt * a, u + dt * du, t + dt)
+            sim.set_state(x, vh + 0.5 * dt * a1, uh + 0.5 * dt * du1)
+            sim.keep_derivatives()
+            t += dt
+            sim.end_step(t, dt, info)
+
+
+_IVP_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+
+@attrs.define
+class SolveIVP(Integrator):
+    """Wrapper around :func:`scipy.integrate.solve_ivp` (the report's 3D choice).
+
+    The whole state (x, v and u where it evolves) is one vector. Explicit
+    methods (RK45, DOP853) suit most runs; the implicit Radau and BDF build a
+    finite-difference Jacobian of size (2 dim + 1) N squared and are meant
+    for small stiff problems.
+
+    Parameters
+    ----------
+    method : str
+        One of RK45, RK23, DOP853, Radau, BDF, LSODA.
+    rtol, atol : float
+        Error-control tolerances.
+    max_step : float
+        Largest step the solver may take.
+    """
+
+    name: ClassVar[str] = "solve_ivp"
+    order: ClassVar[int] = 5
+    method: str = "RK45"
+    rtol: float = 1e-6
+    atol: float = 1e-9
+    max_step: float = np.inf
+
+    def __attrs_post_init__(self):
+        if self.method not in _IVP_METHODS:
+            raise ParameterError(f"SolveIVP.method = {self.method!r}"
+                                 f"{did_you_mean(self.method, _IVP_METHODS)}; "
+                                 f"expected one of {', '.join(_IVP_METHODS)}")
+        for k in ("rtol", "atol"):
+            if not getattr(self, k) > 0:
+                raise ParameterError(f"SolveIVP.{k} = {getattr(self, k)!r}; expected > 0")
+
+    def advance(self, sim, t0, t1):
+        from scipy.integrate import solve_ivp
+
+        x, v, u = sim.get_state()
+        shape = x.shape
+        nx = x.size
+        evolve_u = sim.evolves_u
+
+        def unpack(y):
+            X = y[:nx].reshape(shape)
+            V = y[nx:2 * nx].reshape(shape)
+            U = y[2 * nx:] if evolve_u else u
+            return X, V, U
+
+        def fun(t, y):
+            X, V, U = unpack(y)
+            a, du = sim.derivatives(X, V, U, t)
+            parts = [V.ravel(), a.ravel()]
+            if evolve_u:
+                parts.append(du)
+            return np.concatenate(parts)
+
+        y0 = np.concatenate([x.ravel(), v.ravel()] + ([u] if evolve_u else []))
+        sol = solve_ivp(fun, (t0, t1), y0, method=self.method, rtol=self.rtol,
+                        atol=self.atol, max_step=self.max_step)
+        if sol.status != 0:
+            raise NumericalError(f"solve_ivp ({self.method}) failed at t = {sol.t[-1]:.6g}: "
+                                 f"{sol.message}", t=float(sol.t[-1]), field="solve_ivp")
+        X, V, U = unpack(sol.y[:, -1])
+        sim.set_state(X.copy(), V.copy(), np.array(U, dtype=float))
+        nsteps = max(sol.t.size - 1, 1)
+        dt = (t1 - t0) / nsteps
+        sim.end_step(t1, dt, StepInfo(dt, f"{self.method} error control", -1), steps=nsteps)
+
+
+def get_integrator(name: str, **kwargs) -> Integrator:
+    """Build the registered integrator ``name``; unknown names suggest the nearest."""
+    try:
+        cls = INTEGRATORS[name]
+    except KeyError:
+        raise ParameterError(f"unknown integrator {name!r}{did_you_mean(name, INTEGRATORS)}; "
+                             f"known: {', '.join(sorted(INTEGRATORS))}") from None
+    return cls(**kwargs)

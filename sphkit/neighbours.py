@@ -1,0 +1,162 @@
+"""Pair lists within the kernel support, from :class:`scipy.spatial.cKDTree`.
+
+Pairs are returned once (i < j) with the separation ``dx = x_i - x_j``
+(minimum image in a periodic box), so that pairwise sums can be made
+antisymmetric by construction.
+"""
+from __future__ import annotations
+
+import itertools
+
+import attrs
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import ParameterError
+
+__all__ = ["Pairs", "Box", "find_pairs"]
+
+
+@attrs.define(frozen=True)
+class Box:
+    """Axis-aligned box ``[lo, hi)``; ``periodic`` per axis.
+
+    Parameters
+    ----------
+    lo, hi : sequence of float
+        Lower and upper corners, one value per dimension.
+    periodic : sequence of bool
+        Which axes wrap around. Default: all.
+    """
+
+    lo: tuple = attrs.field(converter=lambda a: tuple(float(v) for v in np.atleast_1d(a)))
+    hi: tuple = attrs.field(converter=lambda a: tuple(float(v) for v in np.atleast_1d(a)))
+    periodic: tuple | None = attrs.field(default=None)
+
+    def __attrs_post_init__(self):
+        if len(self.lo) != len(self.hi):
+            raise ParameterError(f"Box: lo {self.lo} and hi {self.hi} differ in length")
+        if any(h <= l for l, h in zip(self.lo, self.hi)):
+            raise ParameterError(f"Box: hi {self.hi} must exceed lo {self.lo} on every axis")
+        per = (True,) * len(self.lo) if self.periodic is None else tuple(bool(p) for p in self.periodic)
+        if len(per) != len(self.lo):
+            raise ParameterError(f"Box: periodic {per} has the wrong length for lo {self.lo}")
+        object.__setattr__(self, "periodic", per)
+
+    @property
+    def length(self) -> np.ndarray:
+        return np.array(self.hi) - np.array(self.lo)
+
+    def wrap(self, x: np.ndarray) -> np.ndarray:
+        """Positions mapped into the box along periodic axes."""
+        x = np.array(x, dtype=float)
+        lo, L = np.array(self.lo), self.length
+        for k, p in enumerate(self.periodic):
+            if p:
+                x[:, k] = lo[k] + np.mod(x[:, k] - lo[k], L[k])
+        return x
+
+
+@attrs.define
+class Pairs:
+    """Pairs (i < j) with separations ``dx = x_i - x_j`` and distances ``r``."""
+
+    i: np.ndarray
+    j: np.ndarray
+    dx: np.ndarray
+    r: np.ndarray
+
+    def __len__(self) -> int:
+        return self.i.size
+
+
+def _tree(x, box):
+    if box is None or not any(box.periodic):
+        return cKDTree(x), x
+    # scipy treats a boxsize of 0 as an open axis; periodic axes need [0, L)
+    per = np.array(box.periodic)
+    xs = np.where(per, box.wrap(x) - np.array(box.lo), x)
+    xs = np.where(per & (xs >= box.length), 0.0, xs)  # round-off at the top edge
+    return cKDTree(xs, boxsize=np.where(per, box.length, 0.0)), xs
+
+
+def _separation(x, i, j, box):
+    dx = x[i] - x[j]
+    if box is not None and any(box.periodic):
+        L = box.length
+        for k, p in enumerate(box.periodic):
+            if p:
+                dx[:, k] -= L[k] * np.round(dx[:, k] / L[k])
+    return dx
+
+
+def _pairs_sorted_1d(x, reach):
+    """1D pairs with |x_i - x_j| < max(reach_i, reach_j), by a sorted sweep."""
+    n = x.size
+    order = np.argsort(x, kind="stable")
+    xs, rs = x[order], reach[order]
+    # right-looking: particle k sees sorted k+1 .. hi_k-1
+    hi = np.searchsorted(xs, xs + rs, side="left")
+    # left-looking: particle k is seen by sorted lo_k .. k-1
+    lo = np.searchsorted(xs, xs - rs, side="right")
+    cnt_r = hi - np.arange(n) - 1
+    cnt_l = np.arange(n) - lo
+    a = np.repeat(np.arange(n), cnt_r)
+    b = a + 1 + (np.arange(a.size) - np.repeat(np.cumsum(cnt_r) - cnt_r, cnt_r))
+    c = np.repeat(np.arange(n), cnt_l)
+    d = c - 1 - (np.arange(c.size) - np.repeat(np.cumsum(cnt_l) - cnt_l, cnt_l))
+    key = np.concatenate([a * n + b, d * n + c])     # (low, high) in sorted order
+    key = np.unique(key)
+    return order[key // n], order[key % n]
+
+
+def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = None,
+               symmetric: str = "mean") -> Pairs:
+    """All pairs within the kernel support.
+
+    Parameters
+    ----------
+    x : (N, dim) array
+        Positions.
+    h : (N,) array
+        Smoothing lengths.
+    support : float
+        Kernel support in units of h.
+    box : Box, optional
+        Periodic box; ``None`` for open boundaries.
+    symmetric : {"mean", "max"}
+        Pair criterion: ``r < support * (h_i + h_j)/2`` (the constant-h, mean-h
+        scheme) or ``r < support * max(h_i, h_j)`` (grad-h schemes, where
+        either particle may see the other).
+    """
+    n = x.shape[0]
+    if symmetric not in ("mean", "max"):
+        raise ParameterError(f"find_pairs: symmetric = {symmetric!r}; expected 'mean' or 'max'")
+    if n < 2:
+        empty = np.zeros(0, dtype=np.int64)
+        return Pairs(empty, empty, np.zeros((0, x.shape[1])), np.zeros(0))
+    hmax, hmin = float(h.max()), float(h.min())
+    if x.shape[1] == 1 and (box is None or not any(box.periodic)):
+        i, j = _pairs_sorted_1d(x[:, 0], support * h)
+    elif hmax <= 1.5 * hmin:
+        tree, xs = _tree(x, box)
+        ij = tree.query_pairs(support * hmax, output_type="ndarray")
+        i, j = ij[:, 0], ij[:, 1]
+    else:
+        # widely varying h: search each particle at its own radius, then
+        # take the union of the directed lists
+        tree, xs = _tree(x, box)
+        lists = tree.query_ball_point(xs, support * h, return_sorted=False)
+        counts = np.fromiter((len(l) for l in lists), dtype=np.int64, count=n)
+        a = np.repeat(np.arange(n), counts)
+        b = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
+                        count=int(counts.sum()))
+        keep = a != b
+        lo_, hi_ = np.minimum(a[keep], b[keep]), np.maximum(a[keep], b[keep])
+        key = np.unique(lo_ * n + hi_)
+        i, j = key // n, key % n
+    dx = _separation(x, i, j, box)
+    r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
+    reach = support * (0.5 * (h[i] + h[j]) if symmetric == "mean" else np.maximum(h[i], h[j]))
+    keep = r < reach
+    return Pairs(i[keep].astype(np.int64), j[keep].astype(np.int64), dx[keep], r[keep])

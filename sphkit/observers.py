@@ -1,0 +1,95 @@
+"""Observers: read the state at output times (and steps); never change it."""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["Observer", "SnapshotObserver", "ProgressBar", "Recorder"]
+
+
+class Observer:
+    """Base observer; every hook does nothing by default."""
+
+    def start(self, sim) -> None:
+        """Called once before the first step (after the t = t0 evaluation)."""
+
+    def on_step(self, sim, dt: float, constraint: str) -> None:
+        """Called after every step."""
+
+    def observe(self, sim) -> None:
+        """Called at every output time, ``t0`` included."""
+
+    def finish(self, sim, report) -> None:
+        """Called once at the end, also when the run failed (``report.status``)."""
+
+
+class SnapshotObserver(Observer):
+    """One VTU per output time plus a PVD collection (see :mod:`sphkit.io.vtu`)."""
+
+    def __init__(self, directory, prefix: str = "snapshot"):
+        self.directory = Path(directory)
+        self.prefix = prefix
+        self.writer = None
+        self.paths: list[Path] = []
+
+    def start(self, sim):
+        from .io.vtu import SnapshotWriter
+        self.writer = SnapshotWriter(self.directory, prefix=self.prefix)
+
+    def observe(self, sim):
+        self.paths.append(self.writer.write(sim.particles, sim.t, extra=sim.output_fields()))
+
+
+class Recorder(Observer):
+    """Keeps copies of the particles and derived fields at every output time."""
+
+    def __init__(self):
+        self.times: list[float] = []
+        self.frames: list[dict[str, np.ndarray]] = []
+
+    def observe(self, sim):
+        p = sim.particles
+        frame = {"x": p.x.copy(), "v": p.v.copy(), "u": p.u.copy(), "m": p.m.copy(),
+                 "h": p.h.copy(), "rho": p.rho.copy(), "fixed": p.fixed.copy()}
+        frame.update({k: np.array(v) for k, v in sim.output_fields().items()})
+        self.times.append(sim.t)
+        self.frames.append(frame)
+
+
+class ProgressBar(Observer):
+    """A one-line progress bar on a stream, shown once a run has taken ``delay`` s."""
+
+    def __init__(self, stream=None, delay: float = 1.0, width: int = 30):
+        self.stream = stream or sys.stderr
+        self.delay = delay
+        self.width = width
+        self._t0 = 0.0
+        self._last = 0.0
+        self._shown = False
+
+    def start(self, sim):
+        self._t0 = self._last = time.perf_counter()
+        self._start_t = sim.t
+
+    def on_step(self, sim, dt, constraint):
+        now = time.perf_counter()
+        if now - self._t0 < self.delay or now - self._last < 0.2:
+            return
+        self._last = now
+        self._shown = True
+        span = max(sim.t_end - self._start_t, 1e-300)
+        frac = min(max((sim.t - self._start_t) / span, 0.0), 1.0)
+        fill = int(round(frac * self.width))
+        eta = (now - self._t0) * (1 - frac) / frac if frac > 0 else float("nan")
+        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {100 * frac:5.1f}% "
+                          f"t={sim.t:.4g} step {sim.steps} dt={dt:.3g} ({constraint}) "
+                          f"eta {eta:5.1f}s ")
+        self.stream.flush()
+
+    def finish(self, sim, report):
+        if self._shown:
+            self.stream.write("\n")
+            self.stream.flush()

@@ -1,0 +1,100 @@
+"""The run report: what a run cost and how wrong it is."""
+from __future__ import annotations
+
+from collections import Counter
+
+import attrs
+import numpy as np
+
+__all__ = ["RunReport"]
+
+
+@attrs.define
+class RunReport:
+    """Cost, accuracy and conservation of one run.
+
+    Attributes
+    ----------
+    wall_time : float
+        Seconds spent in :meth:`Simulation.run` (set-up excluded).
+    steps, rhs_evals : int
+        Accepted steps and right-hand-side evaluations.
+    binding : dict
+        How many steps each timestep constraint bound.
+    errors : list of dict
+        Per output time: ``t`` and the L1 error of each field against the
+        scenario's reference solution (empty if it has none).
+    energy_drift, momentum_drift : float
+        Largest relative drift of total energy and linear momentum seen at
+        the output times (see :meth:`Simulation.conserved`). Energy is
+        relative to the initial total (or to the sum of the magnitudes of its
+        parts, if larger), momentum to the largest sum of m|v|. With fixed
+        (wall) particles momentum is not conserved -- the walls push -- and
+        its drift is ``nan``.
+    status : str
+        ``"ok"`` or the message of the error that stopped the run.
+    """
+
+    scenario: str = ""
+    n_particles: int = 0
+    n_fixed: int = 0
+    dim: int = 0
+    t_start: float = 0.0
+    t_end: float = 0.0
+    wall_time: float = 0.0
+    steps: int = 0
+    rhs_evals: int = 0
+    dt_min: float = float("inf")
+    dt_max: float = 0.0
+    binding: dict = attrs.field(factory=dict)
+    errors: list = attrs.field(factory=list)
+    conserved: list = attrs.field(factory=list)
+    energy_drift: float = 0.0
+    momentum_drift: float = 0.0
+    components: dict = attrs.field(factory=dict)
+    counters: dict = attrs.field(factory=dict)
+    status: str = "ok"
+
+    @property
+    def time_per_step(self) -> float:
+        return self.wall_time / self.steps if self.steps else float("nan")
+
+    @property
+    def final_errors(self) -> dict:
+        """L1 errors at the last output time ({} if no reference)."""
+        return dict(self.errors[-1]) if self.errors else {}
+
+    def to_dict(self) -> dict:
+        d = attrs.asdict(self)
+        d["time_per_step"] = self.time_per_step
+        return d
+
+    def write_json(self, path) -> None:
+        from .io.atomic import write_json
+        write_json(path, self.to_dict())
+
+    def table(self) -> str:
+        """A short human-readable summary."""
+        bind = ", ".join(f"{k} {v}" for k, v in Counter(self.binding).most_common())
+        lines = [
+            f"run report: {self.scenario or 'simulation'}  ({self.n_particles - self.n_fixed} "
+            f"particles{f' + {self.n_fixed} fixed' if self.n_fixed else ''}, {self.dim}D)  "
+            f"status: {self.status}",
+            f"  time       t = {self.t_start:.6g} -> {self.t_end:.6g}",
+            f"  cost       {self.wall_time:.3f} s wall, {self.steps} steps, "
+            f"{self.rhs_evals} rhs evals, {1e3 * self.time_per_step:.3f} ms/step",
+            f"  timestep   dt in [{self.dt_min:.3g}, {self.dt_max:.3g}]; bound by: {bind or '-'}",
+            f"  drift      energy {self.energy_drift:.3e}, momentum "
+            + (f"{self.momentum_drift:.3e}" if self.momentum_drift == self.momentum_drift
+               else "n/a (fixed wall particles)") + " (relative, max over outputs)",
+        ]
+        for k, v in self.counters.items():
+            lines.append(f"  {k:<10} {v}")
+        if self.errors:
+            fields = [k for k in self.errors[0] if k != "t"]
+            lines.append("  L1 error vs reference:")
+            lines.append("    " + f"{'t':>10}" + "".join(f"{f:>12}" for f in fields))
+            for e in self.errors:
+                lines.append("    " + f"{e['t']:>10.4g}"
+                             + "".join(f"{e[f]:>12.4e}" for f in fields))
+        return "\n".join(lines)

@@ -1,0 +1,171 @@
+"""Scenarios and their registry.
+
+A scenario knows physics and initial conditions: it declares its parameters
+(with defaults, units and a one-line meaning), builds a
+:class:`~sphkit.simulation.Simulation` from resolved parameters, and may
+provide a reference solution. Scenarios are found through the entry-point
+group ``sphkit.scenarios``; sphkit never imports a plugin by name, and a
+plugin's module is imported only when its scenario is asked for.
+"""
+from __future__ import annotations
+
+import abc
+from collections.abc import Mapping
+from importlib.metadata import entry_points
+from typing import Any, ClassVar
+
+import attrs
+
+from .errors import ParameterError, ScenarioNotFound, did_you_mean
+
+__all__ = ["Param", "Scenario", "ScenarioRegistry", "registry", "get_scenario",
+           "ENTRY_POINT_GROUP"]
+
+ENTRY_POINT_GROUP = "sphkit.scenarios"
+
+
+@attrs.frozen
+class Param:
+    """A scenario parameter: default, unit and meaning.
+
+    ``choices`` restricts string parameters; the type of ``default`` is the
+    parameter's type (values given as text, e.g. on the command line, are
+    converted to it).
+    """
+
+    default: Any
+    unit: str = ""
+    help: str = ""
+    choices: tuple = ()
+
+    def convert(self, name: str, value):
+        kind = type(self.default)
+        try:
+            if isinstance(value, str) and kind is not str:
+                if kind is bool:
+                    low = value.strip().lower()
+                    if low not in ("true", "false", "1", "0", "yes", "no"):
+                        raise ValueError(value)
+                    value = low in ("true", "1", "yes")
+                elif self.default is None:
+                    value = _auto(value)
+                else:
+                    value = kind(value)
+            elif kind is float and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            elif self.default is not None and not isinstance(value, kind) and not (
+                    kind is float and isinstance(value, (int, float))):
+                value = kind(value)
+        except (TypeError, ValueError):
+            raise ParameterError(f"parameter {name!r} = {value!r}: expected a "
+                                 f"{kind.__name__}") from None
+        if self.choices and value not in self.choices:
+            raise ParameterError(f"parameter {name!r} = {value!r}"
+                                 f"{did_you_mean(value, self.choices)}; expected one of "
+                                 f"{', '.join(map(str, self.choices))}")
+        return value
+
+
+def _auto(text: str):
+    low = text.strip().lower()
+    if low in ("none", ""):
+        return None
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return text
+
+
+class Scenario(abc.ABC):
+    """A runnable scene. Subclass, declare ``params``, implement :meth:`build`.
+
+    Class attributes
+    ----------------
+    name : str
+        Registry name (the entry-point name should match).
+    description : str
+        One line for ``sphkit list``.
+    params : dict[str, Param]
+        Every parameter the scenario accepts.
+    """
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    params: ClassVar[dict[str, Param]] = {}
+
+    def resolve(self, overrides: Mapping[str, Any] | None = None) -> dict:
+        """Defaults updated by ``overrides``; unknown names suggest the nearest."""
+        values = {k: p.default for k, p in self.params.items()}
+        for key, value in (overrides or {}).items():
+            if key not in self.params:
+                raise ParameterError(f"unknown parameter {key!r} for scenario {self.name!r}"
+                                     f"{did_you_mean(key, self.params)}; known: "
+                                     f"{', '.join(self.params)}")
+            values[key] = self.params[key].convert(key, value)
+        self.check(values)
+        return values
+
+    def check(self, params: dict) -> None:
+        """Cross-parameter validation hook (raise ParameterError); default none."""
+
+    @abc.abstractmethod
+    def build(self, params: dict):
+        """A ready :class:`~sphkit.simulation.Simulation` for resolved ``params``."""
+
+    def t_end(self, params: dict) -> float:
+        """End time of the run (default: the ``t_end`` parameter)."""
+        return float(params["t_end"])
+
+    def output_times(self, params: dict) -> list[float]:
+        """Output times (default: ``n_outputs`` evenly spaced up to ``t_end``)."""
+        n = int(params.get("n_outputs", 1))
+        t1 = self.t_end(params)
+        return [t1 * (k + 1) / n for k in range(n)]
+
+    def figures(self, recorder, params: dict, directory) -> list:
+        """Write the scenario's figures from a :class:`~sphkit.observers.Recorder`;
+        return their paths. Default: none."""
+        return []
+
+
+class ScenarioRegistry(Mapping):
+    """Lazy mapping name -> Scenario class, read from entry points."""
+
+    def __init__(self, group: str = ENTRY_POINT_GROUP):
+        self.group = group
+        self._loaded: dict[str, type[Scenario]] = {}
+
+    def _entry_points(self):
+        return {ep.name: ep for ep in entry_points(group=self.group)}
+
+    def __getitem__(self, name: str) -> type[Scenario]:
+        if name in self._loaded:
+            return self._loaded[name]
+        eps = self._entry_points()
+        if name not in eps:
+            raise ScenarioNotFound(f"no scenario named {name!r}{did_you_mean(name, eps)}; "
+                                   f"installed: {', '.join(sorted(eps)) or 'none'}")
+        obj = eps[name].load()
+        if not (isinstance(obj, type) and issubclass(obj, Scenario)):
+            raise ScenarioNotFound(f"entry point {name!r} ({eps[name].value}) is not a "
+                                   "sphkit Scenario subclass")
+        self._loaded[name] = obj
+        return obj
+
+    def __iter__(self):
+        return iter(sorted(self._entry_points()))
+
+    def __len__(self) -> int:
+        return len(self._entry_points())
+
+
+def registry() -> ScenarioRegistry:
+    """A fresh view of the installed scenarios."""
+    return ScenarioRegistry()
+
+
+def get_scenario(name: str) -> Scenario:
+    """An instance of the installed scenario ``name``."""
+    return registry()[name]()

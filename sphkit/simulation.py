@@ -1,0 +1,390 @@
+"""The Simulation: particles and components composed, one right-hand side, a run loop."""
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import attrs
+import numpy as np
+
+from .analysis.errors import l1_error, quadrature_weights
+from .eos import EquationOfState
+from .errors import NumericalError, ParameterError, TimestepCollapse, format_indices
+from .integrators import Integrator, Leapfrog
+from .kernels import Kernel
+from .neighbours import Box
+from .particles import Particles
+from .report import RunReport
+from .smoothing import ConstantH, SmoothingLength
+from .timestep import TimestepPolicy
+from .viscosity import Viscosity
+
+__all__ = ["Simulation", "Derived"]
+
+
+@attrs.define
+class Derived:
+    """Quantities of one right-hand-side evaluation (read-only for observers)."""
+
+    rho: np.ndarray
+    p: np.ndarray
+    cs: np.ndarray
+    h: np.ndarray
+    vsig: np.ndarray
+    a: np.ndarray
+    dudt: np.ndarray
+    u: np.ndarray
+    phi: np.ndarray | None = None
+    omega: np.ndarray | None = None
+    n_pairs: int = 0
+    failed: np.ndarray | None = None
+
+
+def _check_type(cls, allow_none=False):
+    def check(instance, attribute, value):
+        if value is None and allow_none:
+            return
+        if not isinstance(value, cls):
+            raise ParameterError(f"Simulation.{attribute.name} = {value!r}; expected a "
+                                 f"{cls.__name__}{' or None' if allow_none else ''}")
+    return check
+
+
+@attrs.define(eq=False)
+class Simulation:
+    """Particles plus components; evaluates the SPH right-hand side and runs.
+
+    Parameters
+    ----------
+    particles : Particles
+        Initial state (copied and validated).
+    kernel : Kernel
+    eos : EquationOfState
+    viscosity : Viscosity or None
+        ``None``: inviscid (no viscous term is computed).
+    gravity : Gravity or None
+        ``None``: no self-gravity; the gravity module is then never imported.
+    integrator : Integrator
+        Default: :class:`~sphkit.integrators.Leapfrog` with the adaptive step.
+    timestep : TimestepPolicy
+        Named constraints (CFL and force criterion by default).
+    smoothing : SmoothingLength
+        Default: :class:`~sphkit.smoothing.ConstantH`.
+    box : Box or None
+        Periodic box for the neighbour search.
+    reference : callable or None
+        ``reference(t, particles) -> dict`` of exact fields (``rho``, ``v``,
+        ``p``, ``u``) at the particle positions, NaN where undefined; the run
+        report then gives their L1 errors at every output time.
+    name : str
+        Label for reports.
+    """
+
+    particles: Particles = attrs.field(validator=_check_type(Particles))
+    kernel: Kernel = attrs.field(validator=_check_type(Kernel))
+    eos: EquationOfState = attrs.field(validator=_check_type(EquationOfState))
+    viscosity: Viscosity | None = attrs.field(default=None,
+                                              validator=_check_type(Viscosity, True))
+    gravity: object = None
+    integrator: Integrator = attrs.field(factory=Leapfrog, validator=_check_type(Integrator))
+    timestep: TimestepPolicy = attrs.field(factory=TimestepPolicy,
+                                           validator=_check_type(TimestepPolicy))
+    smoothing: SmoothingLength = attrs.field(factory=ConstantH,
+                                             validator=_check_type(SmoothingLength))
+    box: Box | None = None
+    reference: Callable | None = None
+    name: str = ""
+    t: float = 0.0
+
+    # run-time state, not parameters
+    steps: int = attrs.field(default=0, init=False)
+    rhs_evals: int = attrs.field(default=0, init=False)
+    t_end: float = attrs.field(default=0.0, init=False)
+    last: Derived | None = attrs.field(default=None, init=False)
+    _last_current: bool = attrs.field(default=False, init=False)
+    _binding: dict = attrs.field(factory=dict, init=False)
+    _dt_range: list = attrs.field(factory=lambda: [np.inf, 0.0], init=False)
+    _observers: tuple = attrs.field(default=(), init=False)
+    _h_failures: int = attrs.field(default=0, init=False)
+
+    def __attrs_post_init__(self):
+        self.particles = self.particles.copy().validate()
+        if self.kernel.dim != self.particles.dim:
+            raise ParameterError(f"kernel is {self.kernel.dim}D but the particles are "
+                                 f"{self.particles.dim}D")
+        if self.gravity is not None:
+            from .gravity import Gravity  # only scenes with gravity import it
+            if not isinstance(self.gravity, Gravity):
+                raise ParameterError(f"Simulation.gravity = {self.gravity!r}; expected a "
+                                     "Gravity or None")
+            if self.particles.dim != 3:
+                raise ParameterError("self-gravity needs 3D particles; got "
+                                     f"{self.particles.dim}D")
+        if self.box is not None and len(self.box.lo) != self.particles.dim:
+            raise ParameterError(f"box has {len(self.box.lo)} axes; the particles are "
+                                 f"{self.particles.dim}D")
+
+    # ------------------------------------------------------------------ state
+    @property
+    def evolves_u(self) -> bool:
+        """False for barotropic equations of state."""
+        return not self.eos.barotropic
+
+    def get_state(self):
+        p = self.particles
+        return p.x, p.v, p.u
+
+    def set_state(self, x, v, u):
+        p = self.particles
+        if self.box is not None and any(self.box.periodic):
+            x = self.box.wrap(x)
+        p.x, p.v, p.u = x, v, u
+        if self.last is not None:
+            p.rho = self.last.rho
+            if self.smoothing.adaptive:
+                p.h = self.last.h
+        self._last_current = False
+
+    def cached_derivatives(self):
+        """``(a, dudt)`` of the last evaluation if it belongs to the current state."""
+        if self._last_current and self.last is not None:
+            return self.last.a, self.last.dudt
+        return None
+
+    def keep_derivatives(self):
+        """Declare the last evaluation current (the leapfrog reuses its forces)."""
+        self._last_current = True
+
+    # ------------------------------------------------------------------ physics
+    def derivatives(self, x, v, u, t):
+        """One right-hand-side evaluation: ``(a, dudt)`` at state ``(x, v, u)``.
+
+        neighbours -> density -> eos -> hydro forces (+ viscosity) -> gravity
+        (only if the scene has it).
+        """
+        from .hydro import hydro_forces
+
+        p = self.particles
+        self.rhs_evals += 1
+        dens = self.smoothing.density(self.kernel, x, p.m, p.h, self.box)
+        rho, h = dens.rho, dens.h
+        try:
+            self.eos.validate(rho, u)
+        except NumericalError as e:
+            raise NumericalError(f"t = {t:.6g}: {e}", t=t, field=e.field,
+                                 indices=e.indices) from None
+        pr = self.eos.pressure(rho, u)
+        cs = self.eos.sound_speed(rho, u)
+        f = hydro_forces(self.kernel, dens.pairs, v, p.m, rho, pr, cs, h,
+                         self.viscosity, dens.omega)
+        a, dudt = f.a, f.dudt
+        phi = None
+        if self.gravity is not None:
+            ag, phi = self.gravity.accelerations(x, p.m, h)
+            a += ag
+        if not self.evolves_u:
+            dudt = np.zeros_like(dudt)
+        if p.fixed.any():
+            a[p.fixed] = 0.0
+            dudt[p.fixed] = 0.0
+        self._h_failures += dens.failed.size
+        self.last = Derived(rho=rho, p=pr, cs=cs, h=h, vsig=f.vsig, a=a, dudt=dudt, u=u,
+                            phi=phi, omega=dens.omega, n_pairs=len(dens.pairs),
+                            failed=dens.failed)
+        self._last_current = x is p.x and v is p.v and u is p.u
+        return a, dudt
+
+    def propose_dt(self):
+        """The timestep policy applied to the last evaluation; raises on collapse."""
+        info = self.timestep.propose(self.last, movable=~self.particles.fixed)
+        if not info.dt >= self.timestep.dt_min:
+            idx = [info.index] if info.index >= 0 else []
+            raise TimestepCollapse(
+                f"t = {self.t:.6g}: timestep {info.dt:.3e} from constraint '{info.constraint}' "
+                f"at particle {format_indices(idx)} fell below the floor "
+                f"dt_min = {self.timestep.dt_min:.3e}", t=self.t, constraint=info.constraint,
+                dt=info.dt, indices=idx)
+        return info
+
+    def end_step(self, t, dt, info, steps: int = 1):
+        """Guards and bookkeeping after a step."""
+        self.t = t
+        self.steps += steps
+        self._binding[info.constraint] = self._binding.get(info.constraint, 0) + steps
+        self._dt_range[0] = min(self._dt_range[0], dt)
+        self._dt_range[1] = max(self._dt_range[1], dt)
+        self.check_state()
+        for ob in self._observers:
+            ob.on_step(self, dt, info.constraint)
+
+    def check_state(self):
+        """Raise :class:`NumericalError` on non-finite x, v, u or u < 0."""
+        p = self.particles
+        for name in ("x", "v", "u"):
+            a = getattr(p, name)
+            bad = ~np.isfinite(a)
+            if bad.ndim == 2:
+                bad = bad.any(axis=1)
+            if bad.any():
+                idx = np.flatnonzero(bad)
+                raise NumericalError(
+                    f"t = {self.t:.6g}: {name} became non-finite at particle(s) "
+                    f"{format_indices(idx)} after step {self.steps}", t=self.t, field=name,
+                    indices=idx)
+        if self.evolves_u and (p.u < 0).any():
+            idx = np.flatnonzero(p.u < 0)
+            raise NumericalError(
+                f"t = {self.t:.6g}: internal energy went negative (u = {p.u[idx[0]]:.3e}) at "
+                f"particle(s) {format_indices(idx)} after step {self.steps}; expected u >= 0 "
+                "(try a smaller timestep or the 'energy' timestep constraint)",
+                t=self.t, field="u", indices=idx)
+
+    # ------------------------------------------------------------------ diagnostics
+    def refresh(self):
+        """Evaluate the right-hand side at the current state (fills ``last``, rho)."""
+        x, v, u = self.get_state()
+        self.derivatives(x, v, u, self.t)
+        self.particles.rho = self.last.rho
+        if self.smoothing.adaptive:
+            self.particles.h = self.last.h
+
+    def conserved(self) -> dict:
+        """Total energy (kinetic + thermal + gravitational), momentum and angular momentum."""
+        p = self.particles
+        ekin = 0.5 * float(np.sum(p.m * np.einsum("ij,ij->i", p.v, p.v)))
+        eth = float(np.sum(p.m * p.u))
+        epot = 0.0
+        if self.gravity is not None and self.last is not None and self.last.phi is not None:
+            epot = 0.5 * float(np.sum(p.m * self.last.phi))
+        mom = (p.m[:, None] * p.v).sum(axis=0)
+        out = {"t": self.t, "E_kin": ekin, "E_th": eth, "E_pot": epot,
+               "E_tot": ekin + eth + epot, "momentum": mom.tolist(),
+               "momentum_scale": float(np.sum(p.m * np.linalg.norm(p.v, axis=1)))}
+        if p.dim == 3:
+            out["angular_momentum"] = np.cross(p.x, p.m[:, None] * p.v).sum(axis=0).tolist()
+        return out
+
+    def output_fields(self) -> dict:
+        """Derived fields written beside the particle state."""
+        if self.last is None:
+            return {}
+        return {"pressure": self.last.p, "sound_speed": self.last.cs,
+                "acceleration": self.last.a}
+
+    def errors_now(self) -> dict | None:
+        """L1 errors of rho, v, p, u against the reference at the current time."""
+        if self.reference is None:
+            return None
+        p = self.particles
+        ref = self.reference(self.t, p)
+        mov = ~p.fixed
+        w = quadrature_weights(p.x[mov], p.m[mov], p.rho[mov])
+        have = {"rho": p.rho, "v": p.v if p.dim > 1 else p.v[:, 0], "u": p.u,
+                "p": self.last.p if self.last is not None else None}
+        out = {"t": self.t}
+        for k in ("rho", "p", "v", "u"):
+            if k in ref and have.get(k) is not None:
+                out[k] = l1_error(np.asarray(have[k])[mov], np.asarray(ref[k])[mov], w)
+        return out
+
+    # ------------------------------------------------------------------ run
+    def run(self, t_end: float, output_times=None, observers=()) -> RunReport:
+        """Run to ``t_end``; call observers at each output time.
+
+        Parameters
+        ----------
+        t_end : float
+            End time (> current ``t``).
+        output_times : sequence of float, optional
+            Times in ``(t, t_end]`` at which observers and the error norms are
+            evaluated; ``t`` and ``t_end`` are always included.
+        observers : sequence of Observer
+
+        Returns
+        -------
+        RunReport
+            Also attached as ``error.report`` to a :class:`SphkitError` that
+            stops the run; observers' ``finish`` is called either way.
+        """
+        if not np.isfinite(t_end) or t_end <= self.t:
+            raise ParameterError(f"t_end = {t_end!r}; expected a finite time > t = {self.t!r}")
+        times = sorted({float(t) for t in (output_times or ()) if self.t < t < t_end}
+                       | {float(t_end)})
+        if output_times is not None:
+            bad = [t for t in output_times if not (self.t <= t <= t_end)]
+            if bad:
+                raise ParameterError(f"output times {bad} lie outside [{self.t}, {t_end}]")
+        self.t_end = float(t_end)
+        self._observers = tuple(observers)
+        report = RunReport(scenario=self.name, n_particles=self.particles.n,
+                           n_fixed=int(self.particles.fixed.sum()),
+                           dim=self.particles.dim, t_start=self.t,
+                           components=self.describe())
+        wall0 = time.perf_counter()
+        steps0, evals0 = self.steps, self.rhs_evals
+        try:
+            self.refresh()
+            c0 = self.conserved()
+            self._record(report, c0)
+            for ob in self._observers:
+                ob.start(self)
+            for ob in self._observers:
+                ob.observe(self)
+            for t_out in times:
+                self.integrator.advance(self, self.t, t_out)
+                self.t = t_out
+                self.refresh()
+                self._record(report, c0)
+                for ob in self._observers:
+                    ob.observe(self)
+        except BaseException as exc:
+            report.status = f"failed: {type(exc).__name__}: {exc}"
+            self._finish(report, wall0, steps0, evals0)
+            try:
+                exc.report = report
+            except AttributeError:  # pragma: no cover - exotic exception types
+                pass
+            raise
+        self._finish(report, wall0, steps0, evals0)
+        return report
+
+    def _record(self, report, c0):
+        c = self.conserved()
+        report.conserved.append(c)
+        scale_e = max(abs(c0["E_tot"]), c0["E_kin"] + c0["E_th"] + abs(c0["E_pot"]), 1e-300)
+        report.energy_drift = max(report.energy_drift, abs(c["E_tot"] - c0["E_tot"]) / scale_e)
+        if self.particles.fixed.any():
+            # fixed particles are walls: their forces on the fluid are external
+            report.momentum_drift = float("nan")
+        else:
+            scale_p = max([r["momentum_scale"] for r in report.conserved] + [1e-300])
+            dp = np.linalg.norm(np.subtract(c["momentum"], c0["momentum"]))
+            report.momentum_drift = max(report.momentum_drift, float(dp / scale_p))
+        err = self.errors_now()
+        if err is not None:
+            report.errors.append(err)
+
+    def _finish(self, report, wall0, steps0, evals0):
+        report.wall_time = time.perf_counter() - wall0
+        report.steps = self.steps - steps0
+        report.rhs_evals = self.rhs_evals - evals0
+        report.t_end = self.t
+        report.binding = dict(self._binding)
+        report.dt_min, report.dt_max = self._dt_range
+        if self.smoothing.adaptive:
+            report.counters["h_failures"] = self._h_failures
+        for ob in self._observers:
+            ob.finish(self, report)
+
+    def describe(self) -> dict:
+        """The components and their parameters, for reports and run files."""
+        def desc(c):
+            if c is None:
+                return None
+            d = {"class": type(c).__name__}
+            if attrs.has(type(c)):
+                d.update({k: (v if isinstance(v, (int, float, str, bool, type(None)))
+                              else repr(v)) for k, v in attrs.asdict(c, recurse=False).items()})
+            return d
+        return {k: desc(getattr(self, k)) for k in ("kernel", "eos", "viscosity", "gravity",
+                                                    "integrator", "timestep", "smoothing")}

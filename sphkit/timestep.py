@@ -1,0 +1,139 @@
+r"""Named timestep constraints.
+
+Each constraint returns the largest stable step and the particle that set
+it; the :class:`TimestepPolicy` takes the smallest and records which
+constraint bound, so every run can say what limited it.
+"""
+from __future__ import annotations
+
+import abc
+from typing import ClassVar
+
+import attrs
+import numpy as np
+
+from .errors import ParameterError
+
+__all__ = ["Constraint", "CFL", "ForceCriterion", "EnergyCriterion", "TimestepPolicy",
+           "StepInfo"]
+
+
+def _courant(instance, attribute, value):
+    if not 0 < value <= 1:
+        raise ParameterError(f"{type(instance).__name__}.{attribute.name} = {value!r}; "
+                             "expected 0 < value <= 1")
+
+
+@attrs.define(frozen=True)
+class StepInfo:
+    """What the policy proposed: ``dt``, the binding constraint and its particle."""
+
+    dt: float
+    constraint: str
+    index: int
+
+
+@attrs.define(frozen=True)
+class Constraint(abc.ABC):
+    """A named timestep limit."""
+
+    name: ClassVar[str] = ""
+
+    @abc.abstractmethod
+    def per_particle(self, state) -> np.ndarray:
+        """Largest stable dt of each particle (``inf`` where unconstrained).
+
+        ``state`` offers ``h``, ``vsig``, ``a``, ``u``, ``dudt`` arrays of the
+        last right-hand-side evaluation.
+        """
+
+
+@attrs.define(frozen=True)
+class CFL(Constraint):
+    r"""Courant condition with the viscous signal speed, :math:`dt_i = C h_i / v_{sig,i}`.
+
+    :math:`v_{sig,i} = \max(c_i, \max_j v_{sig,ij})` includes the viscous
+    term (Monaghan 1989, 1992).
+    """
+
+    name: ClassVar[str] = "cfl"
+    C: float = attrs.field(default=0.3, validator=_courant)
+
+    def per_particle(self, state):
+        vsig = state.vsig
+        with np.errstate(divide="ignore"):
+            return np.where(vsig > 0, self.C * state.h / np.where(vsig > 0, vsig, 1.0), np.inf)
+
+
+@attrs.define(frozen=True)
+class ForceCriterion(Constraint):
+    r"""Force criterion :math:`dt_i = C \sqrt{h_i/|a_i|}` (Monaghan 1992)."""
+
+    name: ClassVar[str] = "force"
+    C: float = attrs.field(default=0.25, validator=_courant)
+
+    def per_particle(self, state):
+        amag = np.sqrt(np.einsum("ij,ij->i", state.a, state.a))
+        with np.errstate(divide="ignore"):
+            return np.where(amag > 0, self.C * np.sqrt(state.h / np.where(amag > 0, amag, 1.0)),
+                            np.inf)
+
+
+@attrs.define(frozen=True)
+class EnergyCriterion(Constraint):
+    r"""Cooling limit :math:`dt_i = C u_i / |du_i/dt|` where u falls.
+
+    Keeps u positive in strong rarefactions and near vacuum.
+    """
+
+    name: ClassVar[str] = "energy"
+    C: float = attrs.field(default=0.3, validator=_courant)
+
+    def per_particle(self, state):
+        du = state.dudt
+        falling = du < 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(falling, self.C * state.u / np.where(falling, -du, 1.0), np.inf)
+
+
+def _default_constraints():
+    return (CFL(), ForceCriterion())
+
+
+@attrs.define(frozen=True)
+class TimestepPolicy:
+    """The smallest of several named constraints, within ``[dt_min, dt_max]``.
+
+    Parameters
+    ----------
+    constraints : tuple of Constraint
+        Default: CFL (C = 0.3) and the force criterion (C = 0.25).
+    dt_max : float
+        Upper bound (``inf`` by default).
+    dt_min : float
+        Floor: a step below it stops the run with
+        :class:`~sphkit.errors.TimestepCollapse`. Default 1e-12.
+    """
+
+    constraints: tuple = attrs.field(factory=_default_constraints, converter=tuple)
+    dt_max: float = np.inf
+    dt_min: float = 1e-12
+
+    def __attrs_post_init__(self):
+        if not self.constraints:
+            raise ParameterError("TimestepPolicy needs at least one constraint")
+        if not 0 <= self.dt_min < self.dt_max:
+            raise ParameterError(f"TimestepPolicy: dt_min = {self.dt_min!r}, dt_max = "
+                                 f"{self.dt_max!r}; expected 0 <= dt_min < dt_max")
+
+    def propose(self, state, movable=None) -> StepInfo:
+        """The binding constraint's step for the current state."""
+        best = StepInfo(float(self.dt_max), "dt_max", -1)
+        for c in self.constraints:
+            dts = c.per_particle(state)
+            if movable is not None:
+                dts = np.where(movable, dts, np.inf)
+            k = int(np.argmin(dts))
+            if dts[k] < best.dt:
+                best = StepInfo(float(dts[k]), c.name, k)
+        return best

@@ -1,0 +1,508 @@
+r"""Barnes-Hut octree self-gravity, O(N log N), compiled with numba.
+
+Imported only when a scene asks for a tree (:func:`sphkit.gravity.choose_gravity`
+with ``method="tree"`` or ``"auto"`` above its size); numba itself is
+imported and the kernels compiled only on the first call of
+:meth:`TreeGravity.accelerations` (or :meth:`TreeGravity.compile`), so that
+importing this module costs nothing. The kernels are plain Python functions
+at module level, handed to ``numba.njit(cache=True)`` on first use; the
+compiled code is cached on disk (``__pycache__`` next to this file, or
+``NUMBA_CACHE_DIR``) and later processes load it instead of recompiling.
+
+Method
+------
+Particles are sorted along a Morton (Z-order) curve of 21 bits per axis; the
+octree is the set of key prefixes, each node a contiguous range of the sorted
+particles, split until a node holds at most ``leaf_size`` particles. Each
+node carries its mass :math:`M`, centre of mass :math:`\mathbf s`, traceless
+quadrupole :math:`Q_{ab} = \sum_k m_k (3 d_a d_b - d^2\delta_{ab})`,
+:math:`\mathbf d = \mathbf x_k - \mathbf s`, the tight bounding box of its
+particles and their largest h. A target *i* accepts a node as a multipole
+when
+
+1. :math:`|\mathbf x_i - \mathbf s| > \ell/\theta + \delta` -- the opening
+   criterion with the centre-of-mass offset :math:`\delta` from the cube's
+   geometric centre (Barnes 1994; it guards against the "exploding galaxy"
+   failure of the plain :math:`\ell/d < \theta` test), :math:`\ell` the
+   cube's side; and
+2. the node's bounding box lies wholly beyond :math:`2\max(h_i, h_{max})` of
+   :math:`\mathbf x_i` -- every pair in it is then unsoftened, so the
+   Newtonian multipole is exact to its order and the softening is never
+   approximated.
+
+An accepted node contributes, with :math:`\mathbf r = \mathbf x_i - \mathbf s`,
+
+.. math::
+
+    \Phi_i \mathrel{+}= -G\Big[\frac{M}{r} + \frac{\mathbf r^T Q\,\mathbf r}{2 r^5}\Big],
+    \qquad
+    \mathbf a_i \mathrel{+}= -G\Big[\frac{M\mathbf r}{r^3}
+        - \frac{Q\mathbf r}{r^5} + \frac52 \frac{(\mathbf r^T Q\,\mathbf r)\,\mathbf r}{r^7}\Big].
+
+A leaf that is not accepted is summed directly with exactly the symmetrised
+cubic-spline softening of :class:`sphkit.gravity.DirectGravity` (mean of
+:math:`f(r, h_i)` and :math:`f(r, h_j)`, support 2h, Price & Monaghan
+2007), self-pair excluded from force and potential alike. Tree and direct sum
+therefore differ only by the truncated multipole expansion; at
+``theta = 0.5`` with quadrupoles the per-particle relative force error is
+~1e-4 typically and below 1e-2 everywhere on a 10^4-particle polytrope
+(tests/test_gravity.py).
+
+Conservation: multipole forces are not pairwise antisymmetric, so total
+momentum is conserved only to the force error (like every Barnes-Hut code),
+not to round-off as with the direct sum.
+
+Alternatives: ``pytreegrav`` (Grudic) implements a similar tree, but its
+spline softening has support h and takes :math:`\max(h_i, h_j)` per pair
+rather than the mean of the two kernels, so its forces differ from
+:class:`~sphkit.gravity.DirectGravity` inside the softening even at
+theta -> 0; this module keeps sphkit's softening exact.
+
+References
+----------
+Barnes J., Hut P., 1986, Nature 324, 446.
+Barnes J. E., 1994, in Computational Astrophysics, eds. Barnes et al., Springer, p. 33.
+Hernquist L., 1987, ApJS 64, 715 (quadrupole terms).
+Price D. J., Monaghan J. J., 2007, MNRAS 374, 1347 (softening).
+"""
+from __future__ import annotations
+
+import importlib.util
+import math
+import types
+
+import attrs
+import numpy as np
+
+from .errors import ParameterError
+from .gravity import Gravity, _check_inputs, _positive, _positive_int
+
+__all__ = ["TreeGravity"]
+
+#: bits per axis of the Morton keys, i.e. the deepest tree level
+LEVELS = 21
+
+# Replaced by numba.prange when the kernels are compiled (see _kernels); the
+# functions below are also valid, serial, Python with the builtin range.
+prange = range
+
+
+# ----------------------------------------------------------------------
+# kernels (plain Python; compiled by numba in _kernels)
+# ----------------------------------------------------------------------
+def _morton_keys(x, lo, side, levels):
+    """Interleaved integer keys of positions in the cube [lo, lo + side)^3."""
+    n = x.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    scale = (1 << levels) / side
+    top = (1 << levels) - 1
+    for i in prange(n):
+        key = 0
+        cx = min(max(int((x[i, 0] - lo[0]) * scale), 0), top)
+        cy = min(max(int((x[i, 1] - lo[1]) * scale), 0), top)
+        cz = min(max(int((x[i, 2] - lo[2]) * scale), 0), top)
+        for b in range(levels):
+            key |= ((cx >> b) & 1) << (3 * b + 2)
+            key |= ((cy >> b) & 1) << (3 * b + 1)
+            key |= ((cz >> b) & 1) << (3 * b)
+        keys[i] = key
+    return keys
+
+
+def _build(keys, lo, side, leaf_size, levels):
+    """Octree on sorted Morton keys: per node its particle range and children.
+
+    Nodes are numbered breadth first, so a node's children follow it and the
+    children of one node are contiguous.
+    """
+    n = keys.shape[0]
+    cap = max(64, 2 * (n // max(leaf_size, 1)) + 64)
+    start = np.empty(cap, dtype=np.int64)
+    end = np.empty(cap, dtype=np.int64)
+    first = np.empty(cap, dtype=np.int64)
+    count = np.empty(cap, dtype=np.int64)
+    level = np.empty(cap, dtype=np.int64)
+    cen = np.empty((cap, 3))
+    start[0] = 0
+    end[0] = n
+    level[0] = 0
+    for a in range(3):
+        cen[0, a] = lo[a] + 0.5 * side
+    nnodes = 1
+    i = 0
+    while i < nnodes:
+        s = start[i]
+        e = end[i]
+        first[i] = -1
+        count[i] = 0
+        if e - s > leaf_size and level[i] < levels:
+            shift = 3 * (levels - level[i] - 1)
+            half = side / (1 << level[i]) * 0.25  # child-centre offset
+            first[i] = nnodes
+            j = s
+            while j < e:
+                o = (keys[j] >> shift) & 7
+                k = j + 1
+                while k < e and ((keys[k] >> shift) & 7) == o:
+                    k += 1
+                if nnodes == cap:  # grow every node array
+                    cap *= 2
+                    start2 = np.empty(cap, dtype=np.int64)
+                    end2 = np.empty(cap, dtype=np.int64)
+                    first2 = np.empty(cap, dtype=np.int64)
+                    count2 = np.empty(cap, dtype=np.int64)
+                    level2 = np.empty(cap, dtype=np.int64)
+                    cen2 = np.empty((cap, 3))
+                    start2[:nnodes] = start[:nnodes]
+                    end2[:nnodes] = end[:nnodes]
+                    first2[:nnodes] = first[:nnodes]
+                    count2[:nnodes] = count[:nnodes]
+                    level2[:nnodes] = level[:nnodes]
+                    cen2[:nnodes] = cen[:nnodes]
+                    start, end, first, count, level, cen = (
+                        start2, end2, first2, count2, level2, cen2)
+                start[nnodes] = j
+                end[nnodes] = k
+                level[nnodes] = level[i] + 1
+                cen[nnodes, 0] = cen[i, 0] + (((o >> 2) & 1) - 0.5) * 2.0 * half
+                cen[nnodes, 1] = cen[i, 1] + (((o >> 1) & 1) - 0.5) * 2.0 * half
+                cen[nnodes, 2] = cen[i, 2] + ((o & 1) - 0.5) * 2.0 * half
+                count[i] += 1
+                nnodes += 1
+                j = k
+        i += 1
+    return (start[:nnodes].copy(), end[:nnodes].copy(), first[:nnodes].copy(),
+            count[:nnodes].copy(), level[:nnodes].copy(), cen[:nnodes].copy())
+
+
+def _moments(xs, ms, hs, start, end, level, cen, side, theta):
+    """Per node: mass, centre of mass, quadrupole, h_max, bounding box, opening radius."""
+    nn = start.shape[0]
+    mass = np.zeros(nn)
+    com = np.zeros((nn, 3))
+    quad = np.zeros((nn, 6))  # xx, yy, zz, xy, xz, yz
+    hmax = np.zeros(nn)
+    blo = np.empty((nn, 3))
+    bhi = np.empty((nn, 3))
+    ropen2 = np.empty(nn)
+    for nd in prange(nn):
+        s = start[nd]
+        e = end[nd]
+        mt = 0.0
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        hm = 0.0
+        lx = np.inf
+        ly = np.inf
+        lz = np.inf
+        ux = -np.inf
+        uy = -np.inf
+        uz = -np.inf
+        for j in range(s, e):
+            mj = ms[j]
+            mt += mj
+            sx += mj * xs[j, 0]
+            sy += mj * xs[j, 1]
+            sz += mj * xs[j, 2]
+            hm = max(hm, hs[j])
+            lx = min(lx, xs[j, 0])
+            ly = min(ly, xs[j, 1])
+            lz = min(lz, xs[j, 2])
+            ux = max(ux, xs[j, 0])
+            uy = max(uy, xs[j, 1])
+            uz = max(uz, xs[j, 2])
+        if mt > 0.0:
+            cx = sx / mt
+            cy = sy / mt
+            cz = sz / mt
+        else:
+            cx = cen[nd, 0]
+            cy = cen[nd, 1]
+            cz = cen[nd, 2]
+        qxx = 0.0
+        qyy = 0.0
+        qzz = 0.0
+        qxy = 0.0
+        qxz = 0.0
+        qyz = 0.0
+        for j in range(s, e):
+            dx = xs[j, 0] - cx
+            dy = xs[j, 1] - cy
+            dz = xs[j, 2] - cz
+            d2 = dx * dx + dy * dy + dz * dz
+            mj = ms[j]
+            qxx += mj * (3.0 * dx * dx - d2)
+            qyy += mj * (3.0 * dy * dy - d2)
+            qzz += mj * (3.0 * dz * dz - d2)
+            qxy += mj * 3.0 * dx * dy
+            qxz += mj * 3.0 * dx * dz
+            qyz += mj * 3.0 * dy * dz
+        mass[nd] = mt
+        com[nd, 0] = cx
+        com[nd, 1] = cy
+        com[nd, 2] = cz
+        quad[nd, 0] = qxx
+        quad[nd, 1] = qyy
+        quad[nd, 2] = qzz
+        quad[nd, 3] = qxy
+        quad[nd, 4] = qxz
+        quad[nd, 5] = qyz
+        hmax[nd] = hm
+        blo[nd, 0] = lx
+        blo[nd, 1] = ly
+        blo[nd, 2] = lz
+        bhi[nd, 0] = ux
+        bhi[nd, 1] = uy
+        bhi[nd, 2] = uz
+        ox = cx - cen[nd, 0]
+        oy = cy - cen[nd, 1]
+        oz = cz - cen[nd, 2]
+        ell = side / (1 << level[nd])
+        ro = ell / theta + math.sqrt(ox * ox + oy * oy + oz * oz)
+        ropen2[nd] = ro * ro
+    return mass, com, quad, hmax, blo, bhi, ropen2
+
+
+def _walk(xs, ms, hs, start, end, first, count, mass, com, quad, hmax, blo, bhi,
+          ropen2, use_quad, stack_size):
+    """Tree walk for every (sorted) particle: sum over accepted nodes and open leaves.
+
+    Returns ``acc`` (N, 3) and ``pot`` (N,) per unit G, in sorted order.
+    """
+    n = xs.shape[0]
+    acc = np.zeros((n, 3))
+    pot = np.zeros(n)
+    for i in prange(n):
+        stack = np.empty(stack_size, dtype=np.int64)
+        xi = xs[i, 0]
+        yi = xs[i, 1]
+        zi = xs[i, 2]
+        hi = hs[i]
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        ph = 0.0
+        stack[0] = 0
+        sp = 1
+        while sp > 0:
+            sp -= 1
+            nd = stack[sp]
+            rx = xi - com[nd, 0]
+            ry = yi - com[nd, 1]
+            rz = zi - com[nd, 2]
+            r2 = rx * rx + ry * ry + rz * rz
+            accept = False
+            if r2 > ropen2[nd]:
+                # distance from x_i to the node's bounding box
+                gx = max(blo[nd, 0] - xi, 0.0, xi - bhi[nd, 0])
+                gy = max(blo[nd, 1] - yi, 0.0, yi - bhi[nd, 1])
+                gz = max(blo[nd, 2] - zi, 0.0, zi - bhi[nd, 2])
+                hs2 = 2.0 * max(hi, hmax[nd])
+                accept = gx * gx + gy * gy + gz * gz >= hs2 * hs2
+            if accept:
+                inv_r2 = 1.0 / r2
+                inv_r = math.sqrt(inv_r2)
+                mi3 = mass[nd] * inv_r * inv_r2
+                ax -= mi3 * rx
+                ay -= mi3 * ry
+                az -= mi3 * rz
+                ph -= mass[nd] * inv_r
+                if use_quad:
+                    qrx = quad[nd, 0] * rx + quad[nd, 3] * ry + quad[nd, 4] * rz
+                    qry = quad[nd, 3] * rx + quad[nd, 1] * ry + quad[nd, 5] * rz
+                    qrz = quad[nd, 4] * rx + quad[nd, 5] * ry + quad[nd, 2] * rz
+                    rqr = rx * qrx + ry * qry + rz * qrz
+                    inv_r5 = inv_r * inv_r2 * inv_r2
+                    c7 = 2.5 * rqr * inv_r5 * inv_r2
+                    ax += qrx * inv_r5 - c7 * rx
+                    ay += qry * inv_r5 - c7 * ry
+                    az += qrz * inv_r5 - c7 * rz
+                    ph -= 0.5 * rqr * inv_r5
+            elif count[nd] == 0:
+                for j in range(start[nd], end[nd]):
+                    if j == i:
+                        continue
+                    dx = xi - xs[j, 0]
+                    dy = yi - xs[j, 1]
+                    dz = zi - xs[j, 2]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    d = math.sqrt(d2)
+                    fsum = 0.0
+                    psum = 0.0
+                    for w in range(2):
+                        hh = hi if w == 0 else hs[j]
+                        q = d / hh
+                        if q >= 2.0:
+                            fsum += 1.0 / (d2 * d)
+                            psum -= 1.0 / d
+                        elif q < 1.0:
+                            qq = q * q
+                            fsum += (4.0 / 3.0 + qq * (-1.2 + 0.5 * q)) / (hh * hh * hh)
+                            psum += (qq * (2.0 / 3.0 + qq * (-0.3 + 0.1 * q)) - 1.4) / hh
+                        else:
+                            qq = q * q
+                            fsum += (8.0 / 3.0 + q * (-3.0 + q * (1.2 - q / 6.0))
+                                     - 1.0 / (15.0 * qq * q)) / (hh * hh * hh)
+                            psum += (qq * (4.0 / 3.0 + q * (-1.0 + q * (0.3 - q / 30.0)))
+                                     - 1.6 + 1.0 / (15.0 * q)) / hh
+                    fm = 0.5 * fsum * ms[j]
+                    ax -= fm * dx
+                    ay -= fm * dy
+                    az -= fm * dz
+                    ph += 0.5 * psum * ms[j]
+            else:
+                c0 = first[nd]
+                for c in range(c0, c0 + count[nd]):
+                    stack[sp] = c
+                    sp += 1
+        acc[i, 0] = ax
+        acc[i, 1] = ay
+        acc[i, 2] = az
+        pot[i] = ph
+    return acc, pot
+
+
+_KERNELS = None
+
+
+def _kernels():
+    """Import numba and compile (or load from its cache) the tree kernels, once."""
+    global _KERNELS, prange
+    if _KERNELS is None:
+        try:
+            import numba
+        except ImportError as exc:  # pragma: no cover - numba is a dependency of the tree
+            raise ImportError("TreeGravity needs numba (pip install numba); "
+                              "DirectGravity needs nothing beyond numpy") from exc
+        prange = numba.prange  # resolved by numba when each kernel compiles
+        par = numba.njit(cache=True, parallel=True)
+        _KERNELS = types.SimpleNamespace(
+            keys=par(_morton_keys),
+            build=numba.njit(cache=True)(_build),
+            moments=par(_moments),
+            walk=par(_walk),
+        )
+    return _KERNELS
+
+
+# ----------------------------------------------------------------------
+# the solver
+# ----------------------------------------------------------------------
+def _check_theta(instance, attribute, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or not 0.0 < float(value) <= 1.5:
+        raise ParameterError(
+            f"{type(instance).__name__}.theta = {value!r}; expected an opening angle "
+            "0 < theta <= 1.5 (0.5 is usual; smaller is more accurate and slower)")
+
+
+@attrs.define
+class TreeGravity(Gravity):
+    r"""Barnes-Hut octree gravity with quadrupoles and exact SPH softening.
+
+    O(N log N) approximation of :class:`sphkit.gravity.DirectGravity`: same
+    symmetrised cubic-spline softening (support 2h, mean of the two
+    particles' kernels), self-pair excluded from force and potential;
+    distant nodes enter as monopole + quadrupole, accepted when
+    :math:`d > \ell/\theta + \delta` and beyond every softening length (see
+    :mod:`sphkit.treegrav`). Parallel over target particles with numba
+    threads (``numba.set_num_threads`` sets how many); results do not
+    depend on the thread count.
+
+    Start-up cost: numba is imported and the four kernels compiled on the
+    first call, not at construction. Measured on the development machine
+    (2-core x86-64 VM, numba 0.68, numpy 2.4) in a fresh process,
+    benchmarks/bench_gravity.py: **~12 s** the very first time (empty numba
+    cache: compilation) and **~0.6 s** afterwards (kernels loaded from the
+    on-disk cache, plus importing numba). :meth:`compile` pays it ahead of
+    time.
+
+    Momentum is conserved only to the force error (multipole forces are not
+    pairwise antisymmetric); use the direct sum where round-off
+    conservation matters.
+
+    Parameters
+    ----------
+    G : float
+        Gravitational constant, > 0.
+    theta : float
+        Opening angle, 0 < theta <= 1.5. Default 0.5: per-particle relative
+        force error ~1e-4 typical, < 1e-2 everywhere on a polytrope.
+    leaf_size : int
+        Largest number of particles in a leaf, >= 1 (default 8).
+    quadrupole : bool
+        Include the quadrupole term (default True); False gives monopoles
+        only (cheaper per node, ~10x larger error at the same theta).
+
+    References
+    ----------
+    Barnes J., Hut P., 1986, Nature 324, 446; Barnes J. E., 1994, in
+    Computational Astrophysics (Springer), p. 33; Price D. J., Monaghan
+    J. J., 2007, MNRAS 374, 1347.
+    """
+
+    theta: float = attrs.field(default=0.5, validator=_check_theta)
+    leaf_size: int = attrs.field(default=8, validator=_positive_int)
+    quadrupole: bool = attrs.field(default=True, converter=bool)
+
+    def __attrs_post_init__(self):
+        # fail at construction, not mid-run, when the optional dependency is missing
+        if importlib.util.find_spec("numba") is None:  # pragma: no cover
+            raise ImportError("TreeGravity needs numba (pip install numba); "
+                              "use DirectGravity or choose_gravity(method='direct')")
+
+    def compile(self) -> None:
+        """Import numba and compile (or load from cache) the kernels now."""
+        rng = np.random.default_rng(0)
+        x = rng.random((64, 3))
+        self.accelerations(x, np.full(64, 1.0 / 64), np.full(64, 0.05))
+
+    def accelerations(self, x, m, h):
+        """Return ``(a, phi)``: acceleration (N, 3) and potential per unit mass (N,).
+
+        Parameters
+        ----------
+        x : (N, 3) array
+            Positions [length].
+        m : (N,) array
+            Masses, >= 0 [mass].
+        h : (N,) array
+            Softening (smoothing) lengths, > 0 [length]; the softening
+            reaches 2h.
+
+        Raises
+        ------
+        ParameterError
+            ``x`` is not (N, 3) or ``m``, ``h`` are not (N,).
+        ParticleError
+            Non-finite positions, negative masses or h <= 0.
+        """
+        x, m, h = _check_inputs(type(self).__name__, x, m, h)
+        n = x.shape[0]
+        if n < 2:
+            return np.zeros((n, 3)), np.zeros(n)
+        k = _kernels()
+        lo = x.min(axis=0)
+        side = float((x.max(axis=0) - lo).max())
+        if not side > 0.0:  # all particles coincide
+            side = float(h.max())
+        side *= 1.0 + 1e-12
+        keys = k.keys(x, lo, side, LEVELS)
+        order = np.argsort(keys, kind="stable")
+        keys = keys[order]
+        xs = np.ascontiguousarray(x[order])
+        ms = np.ascontiguousarray(m[order])
+        hs = np.ascontiguousarray(h[order])
+        start, end, first, count, level, cen = k.build(keys, lo, side,
+                                                       int(self.leaf_size), LEVELS)
+        mass, com, quad, hmax, blo, bhi, ropen2 = k.moments(
+            xs, ms, hs, start, end, level, cen, side, float(self.theta))
+        acc, pot = k.walk(xs, ms, hs, start, end, first, count, mass, com, quad, hmax,
+                          blo, bhi, ropen2, bool(self.quadrupole), 8 * (LEVELS + 2))
+        G = float(self.G)
+        a = np.empty_like(acc)
+        a[order] = G * acc
+        phi = np.empty_like(pot)
+        phi[order] = G * pot
+        return a, phi
