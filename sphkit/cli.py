@@ -83,7 +83,12 @@ def main(argv=None) -> int:
             names = list(reg)
             width = max((len(n) for n in names), default=0)
             for n in names:
-                print(f"{n:<{width}}  {reg[n].description}")
+                try:  # one broken plugin must not hide the others
+                    desc = reg[n].description
+                except SphkitError as exc:
+                    desc = f"(broken: {exc})"
+                    print(f"sphkit: warning: {exc}", file=sys.stderr)
+                print(f"{n:<{width}}  {desc}")
             if not names:
                 print("no scenarios installed")
             return 0

@@ -31,14 +31,14 @@ def check_state(rho, u=None):
     bad = ~(rho > 0)
     if bad.any():
         idx = np.flatnonzero(bad)
-        raise NumericalError(f"density rho = {rho.flat[idx[0]]!r} at particle(s) "
+        raise NumericalError(f"density rho = {float(rho.flat[idx[0]])!r} at particle(s) "
                              f"{format_indices(idx)}; expected rho > 0", field="rho", indices=idx)
     if u is not None:
         u = np.asarray(u)
         bad = ~(u >= 0)
         if bad.any():
             idx = np.flatnonzero(bad)
-            raise NumericalError(f"internal energy u = {u.flat[idx[0]]!r} at particle(s) "
+            raise NumericalError(f"internal energy u = {float(u.flat[idx[0]])!r} at particle(s) "
                                  f"{format_indices(idx)}; expected u >= 0", field="u", indices=idx)
 
 

@@ -296,7 +296,7 @@ class DirectGravity(Gravity):
     targets, so no N x N array is ever formed; the work buffers take
     ``50 * max(chunk_elements, N)`` bytes or so (6.6 MB at the default),
     plus the index arrays of the softened pairs of one chunk. Cost: about
-    15-20 ns per pair on one core of a 2020s CPU (numpy), i.e. ~2 s for
+    15-25 ns of CPU time per pair (numpy, one core), i.e. ~2 s for
     N = 10^4.
 
     Parameters
@@ -392,8 +392,11 @@ class DirectGravity(Gravity):
 # choosing a solver
 # ----------------------------------------------------------------------
 #: below this many particles ``choose_gravity(method="auto")`` picks the direct
-#: sum; measured crossover of benchmarks/bench_gravity.py (see its output)
-DIRECT_BELOW = 4000
+#: sum. benchmarks/bench_gravity.py puts the per-evaluation crossover at
+#: N ~ 200-1200 (0.04 s direct vs 0.011 s tree CPU time at N = 1000); below
+#: 1000 the direct sum costs < 0.03 s, is exact, conserves momentum to
+#: round-off and needs no numba start-up (0.7 s, 19 s when compiling).
+DIRECT_BELOW = 1000
 
 
 def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 0.5,

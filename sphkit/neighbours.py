@@ -138,6 +138,7 @@ def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = N
     hmax, hmin = float(h.max()), float(h.min())
     if x.shape[1] == 1 and (box is None or not any(box.periodic)):
         i, j = _pairs_sorted_1d(x[:, 0], support * h)
+        i, j = np.minimum(i, j), np.maximum(i, j)   # ordered in x, not yet i < j
     elif hmax <= 1.5 * hmin:
         tree, xs = _tree(x, box)
         ij = tree.query_pairs(support * hmax, output_type="ndarray")

@@ -119,7 +119,7 @@ class Particles:
                 idx = np.flatnonzero(bad)
                 raise ParticleError(
                     f"{name} is not finite at particle(s) {format_indices(idx)} "
-                    f"(value {getattr(self, name)[idx[0]]!r}); expected finite numbers",
+                    f"(value {getattr(self, name)[idx[0]].tolist()!r}); expected finite numbers",
                     field=name, indices=idx)
         for name, ok, expected in (("m", self.m > 0, "m > 0"),
                                    ("h", self.h > 0, "h > 0"),
@@ -127,7 +127,7 @@ class Particles:
             if not ok.all():
                 idx = np.flatnonzero(~ok)
                 raise ParticleError(
-                    f"{name} = {getattr(self, name)[idx[0]]!r} at particle(s) "
+                    f"{name} = {getattr(self, name)[idx[0]].tolist()!r} at particle(s) "
                     f"{format_indices(idx)}; expected {expected}",
                     field=name, indices=idx)
         if check_duplicates and self.n > 1:

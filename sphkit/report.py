@@ -30,7 +30,12 @@ class RunReport:
         relative to the initial total (or to the sum of the magnitudes of its
         parts, if larger), momentum to the largest sum of m|v|. With fixed
         (wall) particles momentum is not conserved -- the walls push -- and
-        its drift is ``nan``.
+        its drift is ``nan``; so is the energy drift when those particles
+        move (they then do work on the fluid).
+    counters : dict
+        Extra tallies: ``h_failures`` (adaptive h), ``fixed_dt/policy_dt``
+        (largest ratio of a fixed step to the step the timestep policy would
+        have chosen; above 1 the run is outside the CFL-type limits).
     status : str
         ``"ok"`` or the message of the error that stopped the run.
     """
@@ -84,7 +89,9 @@ class RunReport:
             f"  cost       {self.wall_time:.3f} s wall, {self.steps} steps, "
             f"{self.rhs_evals} rhs evals, {1e3 * self.time_per_step:.3f} ms/step",
             f"  timestep   dt in [{self.dt_min:.3g}, {self.dt_max:.3g}]; bound by: {bind or '-'}",
-            f"  drift      energy {self.energy_drift:.3e}, momentum "
+            "  drift      energy " + (f"{self.energy_drift:.3e}" if self.energy_drift ==
+                                      self.energy_drift else "n/a (moving wall particles)")
+            + ", momentum "
             + (f"{self.momentum_drift:.3e}" if self.momentum_drift == self.momentum_drift
                else "n/a (fixed wall particles)") + " (relative, max over outputs)",
         ]

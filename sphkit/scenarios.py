@@ -57,8 +57,8 @@ class Param:
                     kind is float and isinstance(value, (int, float))):
                 value = kind(value)
         except (TypeError, ValueError):
-            raise ParameterError(f"parameter {name!r} = {value!r}: expected a "
-                                 f"{kind.__name__}") from None
+            raise ParameterError(f"parameter {name!r} = {value!r}: expected a value of type "
+                                 f"{kind.__name__} (default {self.default!r})") from None
         if self.choices and value not in self.choices:
             raise ParameterError(f"parameter {name!r} = {value!r}"
                                  f"{did_you_mean(value, self.choices)}; expected one of "
@@ -122,7 +122,7 @@ class Scenario(abc.ABC):
         """Output times (default: ``n_outputs`` evenly spaced up to ``t_end``)."""
         n = int(params.get("n_outputs", 1))
         t1 = self.t_end(params)
-        return [t1 * (k + 1) / n for k in range(n)]
+        return [t1 * (k + 1) / n for k in range(n - 1)] + [t1]
 
     def figures(self, recorder, params: dict, directory) -> list:
         """Write the scenario's figures from a :class:`~sphkit.observers.Recorder`;
@@ -147,7 +147,11 @@ class ScenarioRegistry(Mapping):
         if name not in eps:
             raise ScenarioNotFound(f"no scenario named {name!r}{did_you_mean(name, eps)}; "
                                    f"installed: {', '.join(sorted(eps)) or 'none'}")
-        obj = eps[name].load()
+        try:
+            obj = eps[name].load()
+        except Exception as exc:  # a broken plugin: name it instead of a traceback
+            raise ScenarioNotFound(f"entry point {name!r} ({eps[name].value}) could not be "
+                                   f"loaded: {type(exc).__name__}: {exc}") from exc
         if not (isinstance(obj, type) and issubclass(obj, Scenario)):
             raise ScenarioNotFound(f"entry point {name!r} ({eps[name].value}) is not a "
                                    "sphkit Scenario subclass")

@@ -40,6 +40,18 @@ class Derived:
     failed: np.ndarray | None = None
 
 
+def _check_finite(t, x, v, u, where):
+    """Raise :class:`NumericalError` naming the first non-finite field and its particles."""
+    for name, arr in (("x", x), ("v", v), ("u", u)):
+        bad = ~np.isfinite(arr)
+        if bad.ndim == 2:
+            bad = bad.any(axis=1)
+        if bad.any():
+            idx = np.flatnonzero(bad)
+            raise NumericalError(f"t = {t:.6g}: {name} became non-finite at particle(s) "
+                                 f"{format_indices(idx)} {where}", t=t, field=name, indices=idx)
+
+
 def _check_type(cls, allow_none=False):
     def check(instance, attribute, value):
         if value is None and allow_none:
@@ -70,6 +82,9 @@ class Simulation:
         Named constraints (CFL and force criterion by default).
     smoothing : SmoothingLength
         Default: :class:`~sphkit.smoothing.ConstantH`.
+    forces : sequence of Force
+        Extra body forces (:mod:`sphkit.forces`), e.g. velocity damping for
+        relaxation. Default none.
     box : Box or None
         Periodic box for the neighbour search.
     reference : callable or None
@@ -91,6 +106,7 @@ class Simulation:
                                            validator=_check_type(TimestepPolicy))
     smoothing: SmoothingLength = attrs.field(factory=ConstantH,
                                              validator=_check_type(SmoothingLength))
+    forces: tuple = attrs.field(default=(), converter=tuple)
     box: Box | None = None
     reference: Callable | None = None
     name: str = ""
@@ -106,6 +122,7 @@ class Simulation:
     _dt_range: list = attrs.field(factory=lambda: [np.inf, 0.0], init=False)
     _observers: tuple = attrs.field(default=(), init=False)
     _h_failures: int = attrs.field(default=0, init=False)
+    _fixed_over: float = attrs.field(default=0.0, init=False)
 
     def __attrs_post_init__(self):
         self.particles = self.particles.copy().validate()
@@ -166,6 +183,9 @@ class Simulation:
 
         p = self.particles
         self.rhs_evals += 1
+        # a diverging stage (RK substep, leapfrog predictor) must stop as a
+        # NumericalError naming the particles, not as scipy's ValueError
+        _check_finite(t, x, v, u, "in a right-hand-side evaluation (try a smaller timestep)")
         dens = self.smoothing.density(self.kernel, x, p.m, p.h, self.box)
         rho, h = dens.rho, dens.h
         try:
@@ -182,6 +202,8 @@ class Simulation:
         if self.gravity is not None:
             ag, phi = self.gravity.accelerations(x, p.m, h)
             a += ag
+        for force in self.forces:
+            a += force.acceleration(self, x, v, t)
         if not self.evolves_u:
             dudt = np.zeros_like(dudt)
         if p.fixed.any():
@@ -208,6 +230,11 @@ class Simulation:
 
     def end_step(self, t, dt, info, steps: int = 1):
         """Guards and bookkeeping after a step."""
+        if info.constraint == "fixed" and self.last is not None:
+            # a fixed step is not limited by the policy; record how far it exceeds it
+            advice = self.timestep.propose(self.last, movable=~self.particles.fixed).dt
+            if advice > 0:
+                self._fixed_over = max(self._fixed_over, dt / advice)
         self.t = t
         self.steps += steps
         self._binding[info.constraint] = self._binding.get(info.constraint, 0) + steps
@@ -220,17 +247,7 @@ class Simulation:
     def check_state(self):
         """Raise :class:`NumericalError` on non-finite x, v, u or u < 0."""
         p = self.particles
-        for name in ("x", "v", "u"):
-            a = getattr(p, name)
-            bad = ~np.isfinite(a)
-            if bad.ndim == 2:
-                bad = bad.any(axis=1)
-            if bad.any():
-                idx = np.flatnonzero(bad)
-                raise NumericalError(
-                    f"t = {self.t:.6g}: {name} became non-finite at particle(s) "
-                    f"{format_indices(idx)} after step {self.steps}", t=self.t, field=name,
-                    indices=idx)
+        _check_finite(self.t, p.x, p.v, p.u, f"after step {self.steps}")
         if self.evolves_u and (p.u < 0).any():
             idx = np.flatnonzero(p.u < 0)
             raise NumericalError(
@@ -351,8 +368,14 @@ class Simulation:
     def _record(self, report, c0):
         c = self.conserved()
         report.conserved.append(c)
-        scale_e = max(abs(c0["E_tot"]), c0["E_kin"] + c0["E_th"] + abs(c0["E_pot"]), 1e-300)
-        report.energy_drift = max(report.energy_drift, abs(c["E_tot"] - c0["E_tot"]) / scale_e)
+        p = self.particles
+        if p.fixed.any() and np.any(p.v[p.fixed] != 0):
+            # moving boundary particles do work on the fluid: energy is not closed
+            report.energy_drift = float("nan")
+        else:
+            scale_e = max(abs(c0["E_tot"]), c0["E_kin"] + c0["E_th"] + abs(c0["E_pot"]), 1e-300)
+            report.energy_drift = max(report.energy_drift,
+                                      abs(c["E_tot"] - c0["E_tot"]) / scale_e)
         if self.particles.fixed.any():
             # fixed particles are walls: their forces on the fluid are external
             report.momentum_drift = float("nan")
@@ -373,6 +396,8 @@ class Simulation:
         report.dt_min, report.dt_max = self._dt_range
         if self.smoothing.adaptive:
             report.counters["h_failures"] = self._h_failures
+        if self._fixed_over > 0:
+            report.counters["fixed_dt/policy_dt"] = round(self._fixed_over, 3)
         for ob in self._observers:
             ob.finish(self, report)
 
@@ -386,5 +411,7 @@ class Simulation:
                 d.update({k: (v if isinstance(v, (int, float, str, bool, type(None)))
                               else repr(v)) for k, v in attrs.asdict(c, recurse=False).items()})
             return d
-        return {k: desc(getattr(self, k)) for k in ("kernel", "eos", "viscosity", "gravity",
-                                                    "integrator", "timestep", "smoothing")}
+        out = {k: desc(getattr(self, k)) for k in ("kernel", "eos", "viscosity", "gravity",
+                                                   "integrator", "timestep", "smoothing")}
+        out["forces"] = [desc(f) for f in self.forces]
+        return out

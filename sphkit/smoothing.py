@@ -94,11 +94,11 @@ class AdaptiveH(SmoothingLength):
 
     adaptive: ClassVar[bool] = True
     eta: float = attrs.field(default=1.2, validator=_positive)
-    tol: float = attrs.field(default=1e-6, validator=_positive)
+    tol: float = attrs.field(default=1e-5, validator=_positive)
     max_iter: int = attrs.field(default=30, validator=_positive)
     h_min: float = 0.0
     h_max: float = np.inf
-    slack: float = 1.25
+    slack: float = 1.05
 
     def _sums(self, kernel, pairs, m, h, n):
         i, j, r = pairs.i, pairs.j, pairs.r
@@ -127,7 +127,15 @@ class AdaptiveH(SmoothingLength):
             hi = np.where(active & (f > 0), np.minimum(hi, h), hi)
             with np.errstate(divide="ignore", invalid="ignore"):
                 h_new = h - f / df
-            bad = ~np.isfinite(h_new) | (h_new <= lo) | (h_new >= hi) | (df <= 0)
+            # from a too-large guess Newton overshoots to a tiny h (m (eta/h)^d is
+            # steeply convex) and then crawls back by (1 + 1/d) per iteration, so
+            # 30 iterations may not suffice; cut any step to a factor of 2
+            h_new = np.clip(h_new, 0.5 * h, 2.0 * h)
+            # a step already within tol is accepted even if it touches the bracket:
+            # at a round-off root (f ~ 1e-16, lo = h) h_new == lo, and bisecting
+            # from there (to 2h when hi = inf) threw converged particles away
+            out = ((h_new <= lo) | (h_new >= hi)) & ~(np.abs(h_new - h) <= self.tol * h)
+            bad = ~np.isfinite(h_new) | out | (df <= 0)
             mid = np.where(np.isfinite(hi), 0.5 * (lo + hi), 2.0 * h)
             h_new = np.clip(np.where(bad, mid, h_new), self.h_min, self.h_max)
             # converged particles keep the h at which rho was summed, so that

@@ -44,9 +44,10 @@ cubic-spline softening of :class:`sphkit.gravity.DirectGravity` (mean of
 :math:`f(r, h_i)` and :math:`f(r, h_j)`, support 2h, Price & Monaghan
 2007), self-pair excluded from force and potential alike. Tree and direct sum
 therefore differ only by the truncated multipole expansion; at
-``theta = 0.5`` with quadrupoles the per-particle relative force error is
-~1e-4 typically and below 1e-2 everywhere on a 10^4-particle polytrope
-(tests/test_gravity.py).
+``theta = 0.5`` with quadrupoles the per-particle relative force error on a
+10^4-particle n = 1 polytrope is 4e-4 (median), 2e-3 (99th percentile) and
+1.0e-2 at worst, the worst near the centre where the net force vanishes
+(tests/test_gravity.py); 3e-4 at the 99th percentile for theta = 0.3.
 
 Conservation: multipole forces are not pairwise antisymmetric, so total
 momentum is conserved only to the force error (like every Barnes-Hut code),
@@ -75,7 +76,7 @@ import attrs
 import numpy as np
 
 from .errors import ParameterError
-from .gravity import Gravity, _check_inputs, _positive, _positive_int
+from .gravity import Gravity, _check_inputs, _positive_int
 
 __all__ = ["TreeGravity"]
 
@@ -176,15 +177,16 @@ def _build(keys, lo, side, leaf_size, levels):
 
 
 def _moments(xs, ms, hs, start, end, level, cen, side, theta):
-    """Per node: mass, centre of mass, quadrupole, h_max, bounding box, opening radius."""
+    """Per node: centre of mass, squared opening radius, bounding box, h_max, mass, quadrupole.
+
+    Packed in one (n_nodes, 18) array so that a node's data sit in two or
+    three cache lines during the walk. Columns: 0-2 centre of mass, 3 squared
+    opening radius (l/theta + delta)^2, 4-6 and 7-9 lower and upper corner of
+    the particles' bounding box, 10 largest h, 11 mass, 12-17 quadrupole
+    xx, yy, zz, xy, xz, yz of sum m (3 d_a d_b - d^2 delta_ab).
+    """
     nn = start.shape[0]
-    mass = np.zeros(nn)
-    com = np.zeros((nn, 3))
-    quad = np.zeros((nn, 6))  # xx, yy, zz, xy, xz, yz
-    hmax = np.zeros(nn)
-    blo = np.empty((nn, 3))
-    bhi = np.empty((nn, 3))
-    ropen2 = np.empty(nn)
+    node = np.zeros((nn, 18))
     for nd in prange(nn):
         s = start[nd]
         e = end[nd]
@@ -238,35 +240,37 @@ def _moments(xs, ms, hs, start, end, level, cen, side, theta):
             qxy += mj * 3.0 * dx * dy
             qxz += mj * 3.0 * dx * dz
             qyz += mj * 3.0 * dy * dz
-        mass[nd] = mt
-        com[nd, 0] = cx
-        com[nd, 1] = cy
-        com[nd, 2] = cz
-        quad[nd, 0] = qxx
-        quad[nd, 1] = qyy
-        quad[nd, 2] = qzz
-        quad[nd, 3] = qxy
-        quad[nd, 4] = qxz
-        quad[nd, 5] = qyz
-        hmax[nd] = hm
-        blo[nd, 0] = lx
-        blo[nd, 1] = ly
-        blo[nd, 2] = lz
-        bhi[nd, 0] = ux
-        bhi[nd, 1] = uy
-        bhi[nd, 2] = uz
         ox = cx - cen[nd, 0]
         oy = cy - cen[nd, 1]
         oz = cz - cen[nd, 2]
         ell = side / (1 << level[nd])
         ro = ell / theta + math.sqrt(ox * ox + oy * oy + oz * oz)
-        ropen2[nd] = ro * ro
-    return mass, com, quad, hmax, blo, bhi, ropen2
+        node[nd, 0] = cx
+        node[nd, 1] = cy
+        node[nd, 2] = cz
+        node[nd, 3] = ro * ro
+        node[nd, 4] = lx
+        node[nd, 5] = ly
+        node[nd, 6] = lz
+        node[nd, 7] = ux
+        node[nd, 8] = uy
+        node[nd, 9] = uz
+        node[nd, 10] = hm
+        node[nd, 11] = mt
+        node[nd, 12] = qxx
+        node[nd, 13] = qyy
+        node[nd, 14] = qzz
+        node[nd, 15] = qxy
+        node[nd, 16] = qxz
+        node[nd, 17] = qyz
+    return node
 
 
-def _walk(xs, ms, hs, start, end, first, count, mass, com, quad, hmax, blo, bhi,
-          ropen2, use_quad, stack_size):
+def _walk(xs, ms, hs, links, node, use_quad, stack_size):
     """Tree walk for every (sorted) particle: sum over accepted nodes and open leaves.
+
+    ``links`` (n_nodes, 4) holds first child, number of children, first and
+    one-past-last particle; ``node`` is the packed array of :func:`_moments`.
 
     Returns ``acc`` (N, 3) and ``pot`` (N,) per unit G, in sorted order.
     """
@@ -288,30 +292,31 @@ def _walk(xs, ms, hs, start, end, first, count, mass, com, quad, hmax, blo, bhi,
         while sp > 0:
             sp -= 1
             nd = stack[sp]
-            rx = xi - com[nd, 0]
-            ry = yi - com[nd, 1]
-            rz = zi - com[nd, 2]
+            rx = xi - node[nd, 0]
+            ry = yi - node[nd, 1]
+            rz = zi - node[nd, 2]
             r2 = rx * rx + ry * ry + rz * rz
             accept = False
-            if r2 > ropen2[nd]:
+            if r2 > node[nd, 3]:
                 # distance from x_i to the node's bounding box
-                gx = max(blo[nd, 0] - xi, 0.0, xi - bhi[nd, 0])
-                gy = max(blo[nd, 1] - yi, 0.0, yi - bhi[nd, 1])
-                gz = max(blo[nd, 2] - zi, 0.0, zi - bhi[nd, 2])
-                hs2 = 2.0 * max(hi, hmax[nd])
+                gx = max(node[nd, 4] - xi, 0.0, xi - node[nd, 7])
+                gy = max(node[nd, 5] - yi, 0.0, yi - node[nd, 8])
+                gz = max(node[nd, 6] - zi, 0.0, zi - node[nd, 9])
+                hs2 = 2.0 * max(hi, node[nd, 10])
                 accept = gx * gx + gy * gy + gz * gz >= hs2 * hs2
             if accept:
+                mass = node[nd, 11]
                 inv_r2 = 1.0 / r2
                 inv_r = math.sqrt(inv_r2)
-                mi3 = mass[nd] * inv_r * inv_r2
+                mi3 = mass * inv_r * inv_r2
                 ax -= mi3 * rx
                 ay -= mi3 * ry
                 az -= mi3 * rz
-                ph -= mass[nd] * inv_r
+                ph -= mass * inv_r
                 if use_quad:
-                    qrx = quad[nd, 0] * rx + quad[nd, 3] * ry + quad[nd, 4] * rz
-                    qry = quad[nd, 3] * rx + quad[nd, 1] * ry + quad[nd, 5] * rz
-                    qrz = quad[nd, 4] * rx + quad[nd, 5] * ry + quad[nd, 2] * rz
+                    qrx = node[nd, 12] * rx + node[nd, 15] * ry + node[nd, 16] * rz
+                    qry = node[nd, 15] * rx + node[nd, 13] * ry + node[nd, 17] * rz
+                    qrz = node[nd, 16] * rx + node[nd, 17] * ry + node[nd, 14] * rz
                     rqr = rx * qrx + ry * qry + rz * qrz
                     inv_r5 = inv_r * inv_r2 * inv_r2
                     c7 = 2.5 * rqr * inv_r5 * inv_r2
@@ -319,8 +324,8 @@ def _walk(xs, ms, hs, start, end, first, count, mass, com, quad, hmax, blo, bhi,
                     ay += qry * inv_r5 - c7 * ry
                     az += qrz * inv_r5 - c7 * rz
                     ph -= 0.5 * rqr * inv_r5
-            elif count[nd] == 0:
-                for j in range(start[nd], end[nd]):
+            elif links[nd, 1] == 0:
+                for j in range(links[nd, 2], links[nd, 3]):
                     if j == i:
                         continue
                     dx = xi - xs[j, 0]
@@ -352,8 +357,8 @@ def _walk(xs, ms, hs, start, end, first, count, mass, com, quad, hmax, blo, bhi,
                     az -= fm * dz
                     ph += 0.5 * psum * ms[j]
             else:
-                c0 = first[nd]
-                for c in range(c0, c0 + count[nd]):
+                c0 = links[nd, 0]
+                for c in range(c0, c0 + links[nd, 1]):
                     stack[sp] = c
                     sp += 1
         acc[i, 0] = ax
@@ -411,12 +416,22 @@ class TreeGravity(Gravity):
     depend on the thread count.
 
     Start-up cost: numba is imported and the four kernels compiled on the
-    first call, not at construction. Measured on the development machine
-    (2-core x86-64 VM, numba 0.68, numpy 2.4) in a fresh process,
-    benchmarks/bench_gravity.py: **~12 s** the very first time (empty numba
-    cache: compilation) and **~0.6 s** afterwards (kernels loaded from the
-    on-disk cache, plus importing numba). :meth:`compile` pays it ahead of
-    time.
+    first call, not at construction (constructing only checks that numba is
+    installed). Measured with benchmarks/bench_gravity.py in a fresh
+    interpreter, first call on N = 1000 (2-core x86-64 VM shared with other
+    jobs, numba 0.68.1, numpy 2.4.6, Python 3.11):
+
+    * empty numba cache (the first run after installing or editing this
+      file): **~19 s of CPU time** compiling -- 16 s wall on a quiet
+      machine, up to 60 s wall when the CPUs were shared 3-4 ways;
+    * filled cache (every later process): **~0.7 s CPU** to import numba
+      and load the kernels (0.5-2.5 s wall), plus ~0.5 s for the
+      ``import sphkit`` that any scene pays.
+
+    :meth:`compile` pays it ahead of time. Per evaluation afterwards (CPU
+    time, both threads together, polytrope planet, theta = 0.5): 0.011 s
+    at N = 10^3, 0.25 s at 10^4, 3.2 s at 10^5 -- an effective N^1.2 over
+    that range, as N log N gives.
 
     Momentum is conserved only to the force error (multipole forces are not
     pairwise antisymmetric); use the direct sum where round-off
@@ -428,12 +443,12 @@ class TreeGravity(Gravity):
         Gravitational constant, > 0.
     theta : float
         Opening angle, 0 < theta <= 1.5. Default 0.5: per-particle relative
-        force error ~1e-4 typical, < 1e-2 everywhere on a polytrope.
+        force error 4e-4 median, 2e-3 at the 99th percentile on a polytrope.
     leaf_size : int
         Largest number of particles in a leaf, >= 1 (default 8).
     quadrupole : bool
         Include the quadrupole term (default True); False gives monopoles
-        only (cheaper per node, ~10x larger error at the same theta).
+        only (cheaper per node, ~4x larger error at the same theta).
 
     References
     ----------
@@ -496,10 +511,9 @@ class TreeGravity(Gravity):
         hs = np.ascontiguousarray(h[order])
         start, end, first, count, level, cen = k.build(keys, lo, side,
                                                        int(self.leaf_size), LEVELS)
-        mass, com, quad, hmax, blo, bhi, ropen2 = k.moments(
-            xs, ms, hs, start, end, level, cen, side, float(self.theta))
-        acc, pot = k.walk(xs, ms, hs, start, end, first, count, mass, com, quad, hmax,
-                          blo, bhi, ropen2, bool(self.quadrupole), 8 * (LEVELS + 2))
+        node = k.moments(xs, ms, hs, start, end, level, cen, side, float(self.theta))
+        links = np.stack([first, count, start, end], axis=1)
+        acc, pot = k.walk(xs, ms, hs, links, node, bool(self.quadrupole), 8 * (LEVELS + 2))
         G = float(self.G)
         a = np.empty_like(acc)
         a[order] = G * acc

@@ -1,0 +1,20 @@
+"""Jupiter-like planets for sphkit: the n = 1 polytrope, relaxation, collisions.
+
+Registered through the ``sphkit.scenarios`` entry-point group:
+
+* ``planet`` -- one relaxed, isolated planet evolved for a few dynamical
+  times (the equilibrium test);
+* ``planet-collision`` -- two relaxed, spinning planets on the Kepler orbit
+  that reaches contact at the requested speed and impact parameter (default:
+  the course report's showcase, two rotating Jupiters of 600 particles in a
+  glancing collision).
+
+Modules: :mod:`.planet` (profile, placement, relaxation), :mod:`.cache`
+(relaxed planets on disk), :mod:`.collision` (the two-body orbit),
+:mod:`.table` (``x y z vx vy vz m rho p`` files), :mod:`.figures`,
+:mod:`.scenarios`. The remnant analysis lives in
+:mod:`sphkit.analysis.remnant`.
+"""
+from .scenarios import PlanetCollision, PlanetScenario
+
+__all__ = ["PlanetScenario", "PlanetCollision"]

@@ -1,0 +1,298 @@
+r"""The n = 1 polytrope: profile, particle placement and relaxation.
+
+Physics (G = M = R = 1 code units unless stated)
+-------------------------------------------------
+:math:`P = K\rho^2` with :math:`R = \sqrt{\pi K / 2G}` (independent of M),
+
+.. math::
+
+    \rho(r) = \rho_c \frac{\sin(\pi r/R)}{\pi r/R},\qquad \rho_c = \frac{\pi M}{4R^3},
+    \qquad M(<r) = \frac{M}{\pi}\Big[\sin\frac{\pi r}{R} - \frac{\pi r}{R}\cos\frac{\pi r}{R}\Big].
+
+The gas is ideal with :math:`\gamma = 2` started on :math:`u = K\rho`, so that
+:math:`P = (\gamma-1)\rho u = K\rho^2` exactly and the planet is isentropic.
+:math:`W = -\tfrac34 GM^2/R`, :math:`U = \tfrac14 GM^2/R`, :math:`E = -\tfrac12 GM^2/R`.
+
+Placement
+---------
+An HCP (or simple cubic) lattice is cut to the ``n`` points nearest the
+centre; each point keeps its direction, and the k-th point outwards is moved
+to the radius where the polytrope encloses :math:`M(<r)/M = (k+\tfrac12)/n`
+(solved by bisection): a monotone radial stretch of the lattice. All
+particles have the same mass ``M/n``.
+
+Relaxation
+----------
+The placed planet is evolved with the barotropic EOS :math:`P = K\rho^2`
+(so that damping never heats it), self-gravity, Monaghan viscosity and a
+damping force :math:`\mathbf a = -(\mathbf v - \boldsymbol\Omega\times\mathbf x)/\tau`
+that drives the flow to solid-body rotation (rest for Ω = 0): the planet
+settles into its rotating equilibrium. Every ``check_every`` dynamical
+times the *force residual*
+
+.. math:: \epsilon_a = \left[\frac{\sum_i m_i|\mathbf a_i - \mathbf a^{damp}_i
+          - \boldsymbol\Omega\times(\boldsymbol\Omega\times\mathbf x_i)|^2}
+          {\sum_i m_i |\mathbf a^{grav}_i|^2}\right]^{1/2}
+
+is measured (the RMS net acceleration in the rotating frame against the RMS
+gravitational one; it does not depend on the damping time, unlike the
+kinetic energy of the damped flow, which is also recorded as
+:math:`E_{kin}/|W|`). The relaxation stops once :math:`\epsilon_a <`
+``tol`` (default 0.01) after at least ``t_min`` dynamical times, or at
+``t_max`` (the result then says ``converged = False``). The velocities are
+finally set exactly to :math:`\boldsymbol\Omega\times\mathbf x` and
+``u = K rho`` from the SPH density. Caching: :mod:`sphkit_planets.cache`.
+"""
+from __future__ import annotations
+
+import time
+
+import attrs
+import numpy as np
+
+from sphkit import (AdaptiveH, CubicSpline, IdealGas, Leapfrog, MonaghanViscosity, Particles,
+                    Polytrope, Simulation)
+from sphkit.errors import ParameterError
+from sphkit.forces import Force
+
+__all__ = ["G_SI", "M_JUPITER", "R_JUPITER", "P_JUPITER", "polytrope_K", "central_density",
+           "polytrope_density", "enclosed_mass", "radius_of_mass_fraction", "lattice_points",
+           "place_particles", "RotatingDamping", "relax", "half_mass_radius",
+           "planet_simulation", "code_units"]
+
+G_SI = 6.6743e-11            #: m^3 kg^-1 s^-2 (CODATA 2018)
+M_JUPITER = 1.89813e27       #: kg
+R_JUPITER = 6.9911e7         #: m, mean radius
+P_JUPITER = 9.925 * 3600.0   #: s, rotation period (System III)
+
+
+
+def code_units(system: str = "code") -> dict:
+    """Units of mass, length, time and G of ``system``: ``"code"`` (G = M_J = R_J = 1)
+    or ``"si"`` (kg, m, s); the values are the size of the code unit in that system."""
+    if system == "code":
+        return {"mass": 1.0, "length": 1.0, "time": 1.0, "G": 1.0}
+    if system == "si":
+        return {"mass": M_JUPITER, "length": R_JUPITER,
+                "time": float(np.sqrt(R_JUPITER**3 / (G_SI * M_JUPITER))), "G": G_SI}
+    raise ParameterError(f"units = {system!r}; expected 'code' or 'si'")
+
+
+# ----------------------------------------------------------------------
+# the n = 1 profile
+# ----------------------------------------------------------------------
+def polytrope_K(R: float = 1.0, G: float = 1.0) -> float:
+    """K of the n = 1 polytrope of radius R: ``2 G R^2 / pi``."""
+    return 2.0 * G * R * R / np.pi
+
+
+def central_density(M: float = 1.0, R: float = 1.0) -> float:
+    """``rho_c = pi M / (4 R^3)``."""
+    return np.pi * M / (4.0 * R**3)
+
+
+def polytrope_density(r, M: float = 1.0, R: float = 1.0):
+    """``rho(r) = rho_c sin(pi r/R) / (pi r/R)`` inside R, 0 outside."""
+    r = np.asarray(r, dtype=float)
+    return np.where(r < R, central_density(M, R) * np.sinc(r / R), 0.0)
+
+
+def enclosed_mass(r, M: float = 1.0, R: float = 1.0):
+    """``M(<r) = (M/pi) [sin(pi r/R) - (pi r/R) cos(pi r/R)]`` (M beyond R)."""
+    x = np.pi * np.clip(np.asarray(r, dtype=float) / R, 0.0, 1.0)
+    return M / np.pi * (np.sin(x) - x * np.cos(x))
+
+
+def radius_of_mass_fraction(q, R: float = 1.0):
+    """Radius enclosing the mass fraction ``q`` in [0, 1] (bisection, 60 halvings)."""
+    q = np.asarray(q, dtype=float)
+    if np.any((q < 0) | (q > 1)):
+        raise ParameterError(f"mass fractions must lie in [0, 1]; got {q.min()}..{q.max()}")
+    lo, hi = np.zeros_like(q), np.ones_like(q)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        below = enclosed_mass(mid) < q
+        lo = np.where(below, mid, lo)
+        hi = np.where(below, hi, mid)
+    return 0.5 * (lo + hi) * R
+
+
+def half_mass_radius(x, m, center=None) -> float:
+    """Radius enclosing half the mass of particles ``x``, ``m`` about ``center`` (COM)."""
+    c = np.average(x, axis=0, weights=m) if center is None else np.asarray(center)
+    r = np.linalg.norm(x - c, axis=1)
+    order = np.argsort(r)
+    cm = np.cumsum(m[order])
+    k = int(np.searchsorted(cm, 0.5 * cm[-1]))
+    return float(r[order][k])
+
+
+# ----------------------------------------------------------------------
+# placement
+# ----------------------------------------------------------------------
+def lattice_points(n: int, lattice: str = "hcp"):
+    """At least ``n`` lattice points of unit spacing nearest the origin, sorted by radius.
+
+    Returns ``(points, cell_volume)``.
+    """
+    if lattice == "hcp":
+        vcell = 1.0 / np.sqrt(2.0)           # unit nearest-neighbour distance
+    elif lattice == "cubic":
+        vcell = 1.0
+    else:
+        raise ParameterError(f"lattice = {lattice!r}; expected 'hcp' or 'cubic'")
+    r_need = (3.0 * n * vcell / (4.0 * np.pi))**(1 / 3) + 2.0
+    k = int(np.ceil(r_need / 0.8)) + 1
+    i, j, l = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), np.arange(-k, k + 1),
+                          indexing="ij")
+    i, j, l = i.ravel().astype(float), j.ravel().astype(float), l.ravel().astype(float)
+    if lattice == "hcp":
+        # ABAB stacking: layer B sits over the centroids of layer A's triangles
+        jm, lm = np.mod(j, 2), np.mod(l, 2)
+        pts = np.stack([i + 0.5 * (jm + lm), np.sqrt(3.0) / 2.0 * (j + lm / 3.0),
+                        np.sqrt(6.0) / 3.0 * l], axis=1)
+    else:
+        pts = np.stack([i, j, l], axis=1)
+    # a small offset so that no point sits exactly at the centre (and ties break)
+    pts = pts + np.array([0.137, 0.071, 0.029])
+    r = np.linalg.norm(pts, axis=1)
+    order = np.argsort(r, kind="stable")
+    return pts[order], vcell
+
+
+def _random_rotation(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    a, b, c, d = q
+    return np.array([[a*a + b*b - c*c - d*d, 2*(b*c - a*d), 2*(b*d + a*c)],
+                     [2*(b*c + a*d), a*a - b*b + c*c - d*d, 2*(c*d - a*b)],
+                     [2*(b*d - a*c), 2*(c*d + a*b), a*a - b*b - c*c + d*d]])
+
+
+def place_particles(n: int, M: float = 1.0, R: float = 1.0, lattice: str = "hcp",
+                    seed: int = 0):
+    """``n`` equal-mass particles following the n = 1 profile: ``(x, m)``.
+
+    The ``n`` innermost points of a lattice (turned by a random rotation from
+    ``seed``) are stretched radially, keeping their directions and their
+    order in radius: the k-th point (k = 0 .. n-1 outwards) is moved to the
+    radius that encloses the mass fraction ``(k + 1/2)/n`` of the polytrope,
+    so ``M(<r)`` is reproduced to within half a particle mass everywhere.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 8:
+        raise ParameterError(f"n = {n!r} particles; expected an integer >= 8")
+    pts, vcell = lattice_points(int(n), lattice)
+    pts = pts[:n] - pts[:n].mean(axis=0)       # the cut is not centred exactly
+    r0 = np.linalg.norm(pts, axis=1)
+    order = np.argsort(r0, kind="stable")
+    pts, r0 = pts[order], r0[order]
+    q = (np.arange(n) + 0.5) / n                # the k-th point encloses (k + 1/2)/n of M
+    r = radius_of_mass_fraction(q, R)
+    x = pts / r0[:, None] * r[:, None]
+    x = x - x.mean(axis=0)
+    x = x @ _random_rotation(seed).T
+    return x, np.full(n, M / n)
+
+
+# ----------------------------------------------------------------------
+# relaxation
+# ----------------------------------------------------------------------
+@attrs.define(frozen=True)
+class RotatingDamping(Force):
+    r"""Damping towards solid-body rotation, :math:`\mathbf a = -(\mathbf v - \boldsymbol\Omega\times\mathbf x)/\tau`.
+
+    ``omega`` is the angular-velocity vector, ``tau`` the damping time.
+    With ``omega = 0`` this is :class:`sphkit.forces.VelocityDamping`.
+    """
+
+    tau: float = 1.0
+    omega: tuple = (0.0, 0.0, 0.0)
+
+    def __attrs_post_init__(self):
+        if not self.tau > 0:
+            raise ParameterError(f"RotatingDamping.tau = {self.tau!r}; expected > 0")
+
+    def acceleration(self, sim, x, v, t):
+        return -(v - np.cross(np.asarray(self.omega, dtype=float), x)) / self.tau
+
+
+def _h_guess(m, rho, eta):
+    return eta * (m / np.maximum(rho, 1e-300 * np.max(rho)))**(1 / 3)
+
+
+def planet_simulation(particles: Particles, G: float = 1.0, eta: float = 1.2,
+                      eos=None, gravity: str = "auto", forces=(), name: str = "planet",
+                      alpha: float = 1.0, beta: float = 2.0):
+    """A Simulation of self-gravitating gas with the planet components.
+
+    CubicSpline(3), ``eos`` (default IdealGas(gamma=2)), MonaghanViscosity,
+    AdaptiveH(eta), Leapfrog (adaptive step), ``choose_gravity(n, gravity, G)``.
+    """
+    from sphkit.gravity import choose_gravity
+
+    return Simulation(particles=particles, kernel=CubicSpline(3),
+                      eos=eos if eos is not None else IdealGas(gamma=2.0),
+                      viscosity=MonaghanViscosity(alpha=alpha, beta=beta),
+                      gravity=choose_gravity(particles.n, gravity, G=G),
+                      integrator=Leapfrog(), smoothing=AdaptiveH(eta=eta), forces=forces,
+                      name=name)
+
+
+def relax(x, m, K: float, G: float = 1.0, omega=(0.0, 0.0, 0.0), eta: float = 1.2,
+          tau: float = 0.3, tol: float = 0.01, t_min: float = 2.0, t_max: float = 30.0,
+          check_every: float = 0.5, gravity: str = "auto", h=None) -> dict:
+    """Relax particles ``x``, ``m`` with ``P = K rho^2`` to a (rotating) equilibrium.
+
+    Times (``tau``, ``t_min``, ``t_max``, ``check_every``) are in dynamical
+    times ``sqrt(R^3 / G M)``, R the largest distance from the centre of mass.
+    Stops when the force residual (RMS net acceleration without the damping,
+    in the frame rotating at ``omega``, over RMS gravitational acceleration,
+    both mass-weighted) is below ``tol``, after at least ``t_min``.
+
+    Returns ``dict(x, v, m, u, h, rho, residual, ekin_ratio, history, t_relax,
+    steps, wall_time, converged, W)``: ``v = omega x x`` exactly, ``u = K rho``
+    (for ``IdealGas(gamma=2)``), ``history`` rows ``(t/t_dyn, E_kin/|W|,
+    force residual)``.
+    """
+    x = np.asarray(x, dtype=float)
+    m = np.asarray(m, dtype=float)
+    Mtot = float(m.sum())
+    x = x - np.average(x, axis=0, weights=m)
+    R = float(np.linalg.norm(x, axis=1).max())
+    tdyn = np.sqrt(R**3 / (G * Mtot))
+    om = np.asarray(omega, dtype=float)
+    if h is None:
+        rho0 = polytrope_density(np.linalg.norm(x, axis=1), Mtot, R)
+        h = _h_guess(m, np.maximum(rho0, 0.05 * central_density(Mtot, R)), eta)
+    parts = Particles(x=x, v=np.cross(om, x), m=m, u=np.zeros_like(m), h=h)
+    damping = RotatingDamping(tau=tau * tdyn, omega=tuple(om.tolist()))
+    sim = planet_simulation(parts, G=G, eta=eta, eos=Polytrope(K=K, gamma=2.0),
+                            gravity=gravity, forces=(damping,), name="relaxation")
+    wall0 = time.perf_counter()
+    history = []
+    converged = False
+    while True:
+        sim.run(sim.t + check_every * tdyn)
+        p = sim.particles
+        dv = p.v - np.cross(om, p.x)
+        W = abs(sim.conserved()["E_pot"])
+        ek = 0.5 * float(np.sum(p.m * np.einsum("ij,ij->i", dv, dv))) / W
+        ag, _ = sim.gravity.accelerations(p.x, p.m, p.h)
+        anet = (sim.last.a - damping.acceleration(sim, p.x, p.v, sim.t)
+                - np.cross(om, np.cross(om, p.x)))
+        res = float(np.sqrt(np.sum(p.m * np.einsum("ij,ij->i", anet, anet))
+                            / np.sum(p.m * np.einsum("ij,ij->i", ag, ag))))
+        history.append((sim.t / tdyn, ek, res))
+        if sim.t / tdyn >= t_min - 1e-9 and res < tol:
+            converged = True
+            break
+        if sim.t / tdyn >= t_max - 1e-9:
+            break
+    p = sim.particles
+    xc = p.x - np.average(p.x, axis=0, weights=p.m)
+    return {"x": xc, "v": np.cross(om, xc), "m": p.m.copy(), "u": K * p.rho,
+            "h": p.h.copy(), "rho": p.rho.copy(), "residual": history[-1][2],
+            "ekin_ratio": history[-1][1], "history": np.array(history),
+            "t_relax": sim.t / tdyn, "steps": sim.steps,
+            "wall_time": time.perf_counter() - wall0, "converged": converged, "W": -W}

@@ -1,0 +1,258 @@
+"""SPH sums: conservation of the pairwise forces, lattice density, pair
+search against brute force, and the h-density solve.
+
+Every random set uses a fixed seed (``SEED``) that the test prints and puts
+in its assertion messages.
+"""
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from sphkit.eos import IdealGas
+from sphkit.hydro import density_sum, hydro_forces
+from sphkit.kernels import KERNELS, CubicSpline, get_kernel
+from sphkit.neighbours import Box, Pairs, find_pairs
+from sphkit.smoothing import AdaptiveH, ConstantH
+from sphkit.viscosity import MonaghanViscosity
+
+SEED = 20261213
+
+
+def _rng(offset=0):
+    print(f"seed = {SEED + offset}")
+    return np.random.default_rng(SEED + offset)
+
+
+def _random_gas(dim, n_side, rng, h_spread=1.5):
+    """A jittered lattice (up to 0.4 dx per axis) with random v, m, u and h."""
+    dx = 1.0 / n_side
+    g = (np.arange(n_side) + 0.5) * dx
+    x = np.array(list(itertools.product(*[g] * dim)), dtype=float)
+    n = len(x)
+    x += rng.uniform(-0.4, 0.4, x.shape) * dx
+    v = rng.normal(size=(n, dim))
+    m = rng.uniform(0.5, 1.5, n) / n
+    u = rng.uniform(0.5, 2.0, n)
+    h = 1.3 * dx * rng.uniform(1.0, h_spread, n)
+    return x, v, m, u, h
+
+
+def _forces(kernel, x, v, m, u, h, gradh):
+    eos = IdealGas(gamma=5.0 / 3.0)
+    if gradh:
+        dens = AdaptiveH(eta=1.2, tol=1e-10).density(kernel, x, m, h)
+        assert dens.failed.size == 0, dens.failed
+        rho, h, omega, pairs = dens.rho, dens.h, dens.omega, dens.pairs
+    else:
+        pairs = find_pairs(x, h, kernel.support)
+        rho = density_sum(kernel, pairs, m, h)
+        omega = None
+    p, c = eos.pressure(rho, u), eos.sound_speed(rho, u)
+    f = hydro_forces(kernel, pairs, v, m, rho, p, c, h, MonaghanViscosity(alpha=1.0, beta=2.0),
+                     omega)
+    return f, pairs
+
+
+@pytest.mark.parametrize("gradh", [False, True], ids=["constant-h", "grad-h"])
+@pytest.mark.parametrize("dim, n_side", [(1, 150), (2, 18), (3, 8)])
+def test_pairwise_forces_conserve_momentum_and_energy(dim, n_side, gradh):
+    rng = _rng(dim)
+    x, v, m, u, h = _random_gas(dim, n_side, rng)
+    n = len(x)
+    f, pairs = _forces(CubicSpline(dim=dim), x, v, m, u, h, gradh)
+    assert len(pairs) > 2 * n, len(pairs)
+    assert np.all(np.isfinite(f.a)) and np.all(np.isfinite(f.dudt))
+    # some pairs approach, so the viscous term takes part
+    assert np.any(np.einsum("pk,pk->p", v[pairs.i] - v[pairs.j], pairs.dx) < 0)
+
+    mom = np.abs((m[:, None] * f.a).sum(axis=0)).max()
+    scale = float(np.sum(m * np.linalg.norm(f.a, axis=1)))
+    assert mom <= 1e-13 * scale, f"seed {SEED + dim}: |sum m a| = {mom:.3e}, scale {scale:.3e}"
+
+    # dE/dt = sum m v.a + sum m du/dt = 0 exactly (pairwise)
+    kin = m * np.einsum("ik,ik->i", v, f.a)
+    th = m * f.dudt
+    total = kin.sum() + th.sum()
+    mag = np.abs(kin).sum() + np.abs(th).sum()
+    assert abs(total) <= 1e-12 * mag, (
+        f"seed {SEED + dim}: dE/dt = {total:.3e} against sum of |terms| {mag:.3e}")
+
+
+def test_momentum_check_can_fail():
+    """A single unpaired contribution breaks the balance by far more than 1e-13."""
+    rng = _rng(3)
+    x, v, m, u, h = _random_gas(3, 6, rng)
+    f, pairs = _forces(CubicSpline(dim=3), x, v, m, u, h, False)
+    a = f.a.copy()
+    a[0] *= 1.0 + 1e-6
+    mom = np.abs((m[:, None] * a).sum(axis=0)).max()
+    assert mom > 1e-13 * float(np.sum(m * np.linalg.norm(a, axis=1)))
+
+
+def _lattice(dim, n, dx, lo):
+    g = lo + (np.arange(n) + 0.5) * dx
+    return np.array(list(itertools.product(*[g] * dim)), dtype=float)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("name", sorted(KERNELS))
+def test_density_of_a_periodic_lattice(name, dim):
+    """rho = rho0 on a uniform periodic lattice, support radius 5.5 dx for every kernel."""
+    kernel = get_kernel(name, dim)
+    rho0, dx, lo = 2.5, 0.1, -0.3
+    reach = 5.5 * dx
+    n = int(np.ceil(2 * reach / dx)) + 1            # box wider than two support radii
+    x = _lattice(dim, n, dx, lo)
+    m = np.full(len(x), rho0 * dx**dim)
+    h = np.full(len(x), reach / kernel.support)
+    box = Box([lo] * dim, [lo + n * dx] * dim)
+    rho = ConstantH().density(kernel, x, m, h, box).rho
+    err = float(np.max(np.abs(rho / rho0 - 1.0)))
+    assert err <= 1e-3, f"{name} {dim}D: max |rho/rho0 - 1| = {err:.2e} on the lattice"
+    # translation invariance: every particle sees the same neighbourhood
+    assert np.ptp(rho) <= 1e-12 * rho0, f"{name} {dim}D: rho varies by {np.ptp(rho):.2e}"
+
+
+# -- pair search against brute force ----------------------------------------
+def _brute_pairs(x, h, support, box, symmetric):
+    n = len(x)
+    i, j = np.triu_indices(n, k=1)
+    dx = x[i] - x[j]
+    if box is not None:
+        L = box.length
+        for k, per in enumerate(box.periodic):
+            if per:
+                dx[:, k] -= L[k] * np.round(dx[:, k] / L[k])
+    r = np.linalg.norm(dx, axis=1)
+    reach = support * (0.5 * (h[i] + h[j]) if symmetric == "mean" else np.maximum(h[i], h[j]))
+    keep = r < reach
+    return Pairs(i[keep], j[keep], dx[keep], r[keep])
+
+
+def _assert_same_pairs(pairs, brute, label):
+    n = 1 + max(int(pairs.j.max(initial=0)), int(brute.j.max(initial=0)))
+    assert np.all(pairs.i < pairs.j), f"{label}: pairs not ordered i < j"
+    key, kb = pairs.i * n + pairs.j, brute.i * n + brute.j
+    assert np.unique(key).size == key.size, f"{label}: a pair is listed twice"
+    missing, extra = np.setdiff1d(kb, key), np.setdiff1d(key, kb)
+    assert missing.size == 0 and extra.size == 0, (
+        f"{label}: {key.size} pairs found, {kb.size} by brute force; missing "
+        f"{[(int(k // n), int(k % n)) for k in missing[:5]]}, extra "
+        f"{[(int(k // n), int(k % n)) for k in extra[:5]]}")
+    a, b = np.argsort(key), np.argsort(kb)
+    np.testing.assert_allclose(pairs.dx[a], brute.dx[b], rtol=0, atol=1e-12, err_msg=label)
+    np.testing.assert_allclose(pairs.r[a], brute.r[b], rtol=0, atol=1e-12, err_msg=label)
+
+
+@pytest.mark.parametrize("symmetric", ["mean", "max"])
+@pytest.mark.parametrize("case", [
+    "1d-sweep", "1d-sweep-wide-h", "1d-periodic", "2d-tree", "3d-tree", "3d-wide-h",
+    "2d-periodic", "3d-periodic", "3d-periodic-one-axis",
+])
+def test_find_pairs_matches_brute_force(case, symmetric):
+    rng = _rng(len(case))
+    dim = int(case[0])
+    n = {1: 300, 2: 400, 3: 500}[dim]
+    spread = 4.0 if "wide" in case else 1.4     # hmax/hmin beyond 1.5: the per-particle path
+    x = rng.uniform(-1.0, 2.0, (n, dim))
+    h = 0.6 * (3.0**dim / n)**(1.0 / dim) * rng.uniform(1.0, spread, n)
+    box = None
+    if "periodic" in case:
+        per = [True] * dim if "one-axis" not in case else [True] + [False] * (dim - 1)
+        box = Box([-1.0] * dim, [2.0] * dim, periodic=per)
+    support = 2.0
+    pairs = find_pairs(x, h, support, box, symmetric=symmetric)
+    brute = _brute_pairs(x, h, support, box, symmetric)
+    assert len(brute) > n, f"{case}: only {len(brute)} pairs; the test set is too sparse"
+    if box is not None:
+        # some pairs must cross the boundary, or minimum image is not tested
+        wrapped = np.abs(brute.dx[:, 0]) < np.abs(x[brute.i, 0] - x[brute.j, 0]) - 1e-9
+        assert wrapped.sum() >= 3, f"{case}: {wrapped.sum()} pairs across the boundary"
+    _assert_same_pairs(pairs, brute, f"seed {SEED + len(case)}, {case}, {symmetric}")
+
+
+def test_find_pairs_degenerate_inputs():
+    x = np.zeros((1, 3))
+    p = find_pairs(x, np.ones(1), 2.0)
+    assert len(p) == 0 and p.dx.shape == (0, 3)
+    with pytest.raises(Exception, match="symmetric = 'min'; expected 'mean' or 'max'"):
+        find_pairs(np.zeros((3, 2)), np.ones(3), 2.0, symmetric="min")
+
+
+# -- AdaptiveH ----------------------------------------------------------------
+def _gather_density(kernel, x, m, h):
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
+    return (m[None, :] * kernel.w(d, h[:, None])).sum(axis=1)
+
+
+def test_adaptive_h_solves_the_h_rho_relation_3d():
+    rng = _rng(30)
+    n, dim, eta, tol = 300, 3, 1.2, 1e-8
+    x = rng.random((n, dim))
+    m = rng.uniform(0.5, 1.5, n) / n
+    kernel = CubicSpline(dim=dim)
+    res = AdaptiveH(eta=eta, tol=tol).density(kernel, x, m, np.full(n, 0.1))
+    assert res.failed.size == 0, f"seed {SEED + 30}: failed {res.failed}"
+    rel = np.abs(eta * (m / res.rho)**(1 / dim) / res.h - 1.0)
+    bound = 1.5 * tol * max(1.0, float(res.omega.max()))
+    assert rel.max() <= bound, f"seed {SEED + 30}: |h - eta (m/rho)^(1/3)|/h = {rel.max():.2e}"
+    # rho is the gather sum at each particle's own h, self term included
+    np.testing.assert_allclose(res.rho, _gather_density(kernel, x, m, res.h), rtol=1e-12)
+    # Omega = 1 + h/(d rho) sum m dW/dh
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
+    drho = (m[None, :] * kernel.dw_dh(d, res.h[:, None])).sum(axis=1)
+    np.testing.assert_allclose(res.omega, 1.0 + res.h / (dim * res.rho) * drho, rtol=1e-10)
+    # the returned pairs cover every particle's own support
+    brute = _brute_pairs(x, res.h, kernel.support, None, "max")
+    _assert_same_pairs(res.pairs, brute, f"seed {SEED + 30}: AdaptiveH pairs")
+
+
+def test_adaptive_h_across_a_density_jump_1d():
+    dim, eta, tol = 1, 1.2, 1e-8
+    xl = -(np.arange(200)[::-1] + 0.5) * 0.005      # rho = 1
+    xr = (np.arange(60) + 0.5) * 0.02               # rho = 0.25
+    x = np.concatenate([xl, xr])[:, None]
+    m = np.full(x.shape[0], 0.005)
+    kernel = CubicSpline(dim=1)
+    res = AdaptiveH(eta=eta, tol=tol).density(kernel, x, m, np.full(x.shape[0], 0.01))
+    assert res.failed.size == 0, res.failed
+    rel = np.abs(eta * (m / res.rho) / res.h - 1.0)
+    assert rel.max() <= 1.5 * tol * max(1.0, float(res.omega.max())), rel.max()
+    np.testing.assert_allclose(res.rho, _gather_density(kernel, x, m, res.h), rtol=1e-12)
+    # far from the jump and the ends, the lattice densities and h = eta dx
+    left, right = slice(50, 150), slice(215, 240)
+    # (the cubic spline's lattice sum at h = 1.2 dx is 1.0018 rho: its known bias)
+    np.testing.assert_allclose(res.rho[left], 1.0, rtol=3e-3)
+    np.testing.assert_allclose(res.rho[right], 0.25, rtol=3e-3)
+    np.testing.assert_allclose(res.h[left], eta * 0.005, rtol=3e-3)
+    np.testing.assert_allclose(res.h[right], eta * 0.02, rtol=3e-3)
+    # h rises monotonically across the jump
+    jump = slice(180, 230)
+    assert np.all(np.diff(res.h[jump]) > -1e-12), res.h[jump]
+
+
+def test_adaptive_h_isolated_particle_is_reported_not_nan():
+    rng = _rng(40)
+    n = 200
+    x = np.vstack([rng.random((n, 3)), [[100.0, 100.0, 100.0]]])
+    m = np.full(n + 1, 1.0 / n)
+    kernel = CubicSpline(dim=3)
+    res = AdaptiveH(eta=1.2, tol=1e-8, h_max=0.5).density(kernel, x, m, np.full(n + 1, 0.1))
+    assert res.failed.tolist() == [n], f"seed {SEED + 40}: failed = {res.failed.tolist()}"
+    for name in ("rho", "h", "omega"):
+        arr = getattr(res, name)
+        assert np.all(np.isfinite(arr)), f"{name} has non-finite values"
+    assert res.h[n] <= 0.5
+    # the isolated particle has only its self term
+    assert res.rho[n] == pytest.approx(m[n] * float(kernel.w0(res.h[n])), rel=1e-12)
+    # forces on the set stay finite too
+    eos = IdealGas()
+    u = np.ones(n + 1)
+    f = hydro_forces(kernel, res.pairs, np.zeros((n + 1, 3)), m, res.rho,
+                     eos.pressure(res.rho, u), eos.sound_speed(res.rho, u), res.h, None,
+                     res.omega)
+    assert np.all(np.isfinite(f.a)) and np.all(np.isfinite(f.dudt))
+    np.testing.assert_array_equal(f.a[n], 0.0)

@@ -1,0 +1,71 @@
+"""A scene without self-gravity never imports the gravity code (ARCHITECTURE.md:
+"a missing component is None and costs nothing ... no import of its module or
+its optional dependency"). Each check runs in a fresh interpreter so that
+other tests' imports cannot hide or fake the result."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+GRAVITY_MODULES = ("sphkit.gravity", "sphkit.treegrav", "pytreegrav", "numba")
+
+_PRINT_MODULES = (
+    "import json, sys\n"
+    f"print(json.dumps({{m: m in sys.modules for m in {GRAVITY_MODULES!r}}}))\n"
+)
+
+
+def loaded_after(code: str, cwd=None) -> dict:
+    """Run ``code`` in a fresh interpreter; which gravity modules are loaded after it."""
+    proc = subprocess.run([sys.executable, "-c", code + "\n" + _PRINT_MODULES],
+                          capture_output=True, text=True, timeout=120, cwd=cwd)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_import_sphkit_alone_imports_no_gravity():
+    loaded = loaded_after("import sphkit, sphkit.cli, sphkit.scenarios")
+    assert not any(loaded.values()), loaded
+
+
+def test_shock_tube_run_imports_no_gravity(tmp_path):
+    """The default shock tube (one output) through the CLI, figures included."""
+    code = (
+        "from sphkit.cli import main\n"
+        f"rc = main(['run', 'shock-tube', '--set', 'n_outputs=1', '--out', {str(tmp_path)!r},"
+        " '--no-progress'])\n"
+        "assert rc == 0, rc\n"
+    )
+    loaded = loaded_after(code, cwd=tmp_path)
+    assert not any(loaded.values()), loaded
+    assert (tmp_path / "report.json").exists()  # the run really happened
+
+
+def test_positive_control_gravity_scene_imports_gravity():
+    """The check above can fail: a Simulation built with DirectGravity loads
+    sphkit.gravity (but still not the tree code or numba)."""
+    code = (
+        "import numpy as np, sphkit\n"
+        "from sphkit import Simulation, Particles, IdealGas, get_kernel\n"
+        "import importlib\n"
+        "DirectGravity = importlib.import_module('sphkit.gravity').DirectGravity\n"
+        "rng = np.random.default_rng(1)\n"
+        "n = 20\n"
+        "p = Particles(x=rng.random((n, 3)), v=np.zeros((n, 3)), m=np.full(n, 1 / n),\n"
+        "              u=np.ones(n), h=np.full(n, 0.3))\n"
+        "sim = Simulation(particles=p, kernel=get_kernel('cubic', 3), eos=IdealGas(5 / 3),\n"
+        "                 gravity=DirectGravity())\n"
+        "assert sim.gravity is not None\n"
+    )
+    loaded = loaded_after(code)
+    assert loaded["sphkit.gravity"] is True
+    assert loaded["sphkit.treegrav"] is False
+
+
+def test_positive_control_tree_imports_treegrav():
+    """... and asking for the tree loads sphkit.treegrav, so that name is detectable."""
+    loaded = loaded_after("from sphkit.gravity import choose_gravity\n"
+                          "g = choose_gravity(10, method='tree')\n")
+    assert loaded["sphkit.gravity"] is True
+    assert loaded["sphkit.treegrav"] is True
