@@ -105,9 +105,11 @@ def _pairs_sorted_1d(x, reach):
     b = a + 1 + (np.arange(a.size) - np.repeat(np.cumsum(cnt_r) - cnt_r, cnt_r))
     c = np.repeat(np.arange(n), cnt_l)
     d = c - 1 - (np.arange(c.size) - np.repeat(np.cumsum(cnt_l) - cnt_l, cnt_l))
-    key = np.concatenate([a * n + b, d * n + c])     # (low, high) in sorted order
-    key = np.unique(key)
-    return order[key // n], order[key % n]
+    # (d, c), d < c, found by c looking left; already listed if d saw c (c < hi_d)
+    extra = c >= hi[d]
+    lo_s = np.concatenate([a, d[extra]])
+    hi_s = np.concatenate([b, c[extra]])
+    return order[lo_s], order[hi_s]
 
 
 def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = None,
@@ -136,6 +138,7 @@ def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = N
         empty = np.zeros(0, dtype=np.int64)
         return Pairs(empty, empty, np.zeros((0, x.shape[1])), np.zeros(0))
     hmax, hmin = float(h.max()), float(h.min())
+    dx = r = None
     if x.shape[1] == 1 and (box is None or not any(box.periodic)):
         i, j = _pairs_sorted_1d(x[:, 0], support * h)
         i, j = np.minimum(i, j), np.maximum(i, j)   # ordered in x, not yet i < j
@@ -152,12 +155,19 @@ def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = N
         a = np.repeat(np.arange(n), counts)
         b = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
                         count=int(counts.sum()))
-        keep = a != b
-        lo_, hi_ = np.minimum(a[keep], b[keep]), np.maximum(a[keep], b[keep])
-        key = np.unique(lo_ * n + hi_)
-        i, j = key // n, key % n
-    dx = _separation(x, i, j, box)
-    r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
+        R = support * h
+        dx = _separation(x, a, b, box)
+        r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
+        # union without sorting: (a, b) with a < b always; with a > b only if b
+        # did not find a itself (its list holds what lies within r <= R_b)
+        keep = (a < b) | ((a > b) & (r > R[b]))
+        a, b, dx, r = a[keep], b[keep], dx[keep], r[keep]
+        flip = a > b
+        i, j = np.where(flip, b, a), np.where(flip, a, b)
+        dx[flip] *= -1.0
+    if dx is None:
+        dx = _separation(x, i, j, box)
+        r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
     reach = support * (0.5 * (h[i] + h[j]) if symmetric == "mean" else np.maximum(h[i], h[j]))
     keep = r < reach
     return Pairs(i[keep].astype(np.int64), j[keep].astype(np.int64), dx[keep], r[keep])

@@ -155,11 +155,15 @@ class Simulation:
         p = self.particles
         if self.box is not None and any(self.box.periodic):
             x = self.box.wrap(x)
-        p.x, p.v, p.u = x, v, u
+        # internal arrays of the right shape and dtype: skip the attrs converters
+        # (they copy), which would cost a copy of the state every step
+        object.__setattr__(p, "x", x)
+        object.__setattr__(p, "v", v)
+        object.__setattr__(p, "u", u)
         if self.last is not None:
-            p.rho = self.last.rho
+            object.__setattr__(p, "rho", self.last.rho)
             if self.smoothing.adaptive:
-                p.h = self.last.h
+                object.__setattr__(p, "h", self.last.h)
         self._last_current = False
 
     def cached_derivatives(self):

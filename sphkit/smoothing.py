@@ -90,6 +90,15 @@ class AdaptiveH(SmoothingLength):
         Iteration cap.
     h_min, h_max : float
         Bounds on h (absolute; defaults 0 and inf).
+    slack : float
+        Neighbours are searched within ``slack`` times the current h, so that
+        h may grow by that factor before a new search is needed.
+    engine : {"auto", "numpy", "numba"}
+        ``numpy`` works for any kernel; ``numba`` runs the same iteration in a
+        compiled per-particle loop (:mod:`sphkit._fast`, built-in kernels
+        only; identical results to round-off); ``auto`` takes numba for
+        built-in kernels from ``compiled_above`` particles up, where it pays
+        for its load time within one run.
     """
 
     adaptive: ClassVar[bool] = True
@@ -99,6 +108,14 @@ class AdaptiveH(SmoothingLength):
     h_min: float = 0.0
     h_max: float = np.inf
     slack: float = 1.05
+    engine: str = attrs.field(default="auto")
+    compiled_above: int = 1000
+
+    @engine.validator
+    def _check_engine(self, attribute, value):
+        if value not in ("auto", "numpy", "numba"):
+            raise ParameterError(f"AdaptiveH.engine = {value!r}; expected 'auto', 'numpy' "
+                                 "or 'numba'")
 
     def _sums(self, kernel, pairs, m, h, n):
         i, j, r = pairs.i, pairs.j, pairs.r
@@ -109,7 +126,27 @@ class AdaptiveH(SmoothingLength):
         drho = m * dh0 + np.bincount(i, m[j] * dhi, n) + np.bincount(j, m[i] * dhj, n)
         return rho, drho
 
+    def _compiled_code(self, kernel, n) -> int:
+        """Kernel code for the compiled loop, or -1 for the numpy path."""
+        if self.engine == "numpy":
+            return -1
+        from . import _fast
+        code = _fast.kernel_code(kernel)
+        if self.engine == "numba":
+            if code < 0:
+                raise ParameterError(f"AdaptiveH(engine='numba') supports the built-in kernels "
+                                     f"only; {type(kernel).__name__} needs engine='numpy'")
+            return code
+        # below ~1000 particles importing numba and loading its cached code
+        # (about half a second) costs more than the compiled loop saves in a run
+        if code < 0 or n < self.compiled_above or not _fast.available():
+            return -1
+        return code
+
     def density(self, kernel, x, m, h, box=None) -> DensityResult:
+        code = self._compiled_code(kernel, x.shape[0])
+        if code >= 0:
+            return self._density_compiled(code, kernel, x, m, h, box)
         n, d = x.shape
         h = np.clip(np.array(h, dtype=float), self.h_min, self.h_max)
         lo = np.full(n, self.h_min)
@@ -149,6 +186,33 @@ class AdaptiveH(SmoothingLength):
                 pairs = find_pairs(x, h_search, kernel.support, box, symmetric="max")
         else:
             rho, drho = self._sums(kernel, pairs, m, h, n)
+        return self._result(kernel, pairs, m, h, rho, drho, active, d)
+
+    def _density_compiled(self, code, kernel, x, m, h, box):
+        from ._fast import density_solve
+
+        n, d = x.shape
+        h = np.clip(np.array(h, dtype=float), self.h_min, self.h_max)
+        h_search = h * self.slack
+        for _ in range(self.max_iter):
+            pairs = find_pairs(x, h_search, kernel.support, box, symmetric="max")
+            h_new, rho, drho, active, overflow = density_solve(
+                code, kernel, pairs, m, h, h_search, self.eta, self.tol, self.max_iter,
+                self.h_min, self.h_max)
+            if not overflow.any():
+                break
+            # some h outgrew the search radius: widen it and solve again from there
+            h = h_new
+            h_search = np.maximum(h_search, h * self.slack)
+        else:
+            # still outgrowing after max_iter searches: sum at the searched radius
+            # and report those particles as failed
+            h_new = np.where(overflow, h_search, h_new)
+            rho, drho = self._sums(kernel, pairs, m, h_new, n)
+            active = active | overflow
+        return self._result(kernel, pairs, m, h_new, rho, drho, active, d)
+
+    def _result(self, kernel, pairs, m, h, rho, drho, active, d):
         omega = 1.0 + h / (d * rho) * drho
         # particles that did not converge, or whose h is pinned at a bound
         rho_h = m * (self.eta / h)**d
