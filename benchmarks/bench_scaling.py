@@ -5,6 +5,7 @@ Usage::
     python benchmarks/bench_scaling.py                 # N = 1e3, 3e3, 1e4, 3e4, 1e5
     python benchmarks/bench_scaling.py --quick         # N = 1e3, 3e3, 1e4
     python benchmarks/bench_scaling.py --sizes 1000 10000 --limit 30
+    python benchmarks/bench_scaling.py --series hydro --engine numpy
 
 A "step" is one right-hand side of :class:`sphkit.Simulation`
 (``Simulation.derivatives``), which is what the leapfrog pays per step:
@@ -29,6 +30,10 @@ Series:
   process (numba import and kernel compilation, or loading them from the
   on-disk cache) is timed separately and excluded from the series.
 
+The AdaptiveH engine is the same for every N (``--engine``; default the
+compiled loop where numba is installed); its own first call (compile or
+cache load) falls in the untimed cold solve.
+
 A series stops after the first N whose step took longer than ``--limit``
 seconds (default 60), and a size is skipped without running when the
 series' own growth (the last two sizes, or N^2 for the direct sum with
@@ -39,6 +44,7 @@ log t against log N of each series.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import platform
 import sys
@@ -75,10 +81,10 @@ def lattice_sphere(n_target: int, seed: int = SEED) -> tuple[Particles, float]:
     return p, a
 
 
-def make_sim(particles, gravity):
+def make_sim(particles, gravity, engine):
     return Simulation(particles=particles, kernel=CubicSpline(3), eos=IdealGas(5.0 / 3.0),
-                      viscosity=MonaghanViscosity(), gravity=gravity, smoothing=AdaptiveH(),
-                      integrator=Leapfrog())
+                      viscosity=MonaghanViscosity(), gravity=gravity,
+                      smoothing=AdaptiveH(engine=engine), integrator=Leapfrog())
 
 
 def time_steps(sim, spacing, repeats, seed=SEED):
@@ -119,13 +125,22 @@ def main(argv=None):
                     help="stop a series after a step longer than this [s]")
     ap.add_argument("--skip-factor", type=float, default=3.0,
                     help="skip a size predicted to take more than this times --limit")
-    ap.add_argument("--no-tree", action="store_true", help="leave out series (c)")
+    ap.add_argument("--series", nargs="+", choices=("hydro", "direct", "tree"),
+                    default=["hydro", "direct", "tree"], help="which series to run")
+    ap.add_argument("--engine", choices=("auto", "numpy", "numba"), default=None,
+                    help="AdaptiveH engine; default numba where installed (one engine "
+                         "for every N, unlike 'auto', which switches at 1000 particles)")
     args = ap.parse_args(argv)
+    engine = args.engine or ("numba" if importlib.util.find_spec("numba") else "numpy")
     sizes = [s for s in args.sizes if s <= 10_000] if args.quick else args.sizes
 
-    series = {"hydro": (None, 1.0), "hydro+direct": (DirectGravity, 2.0)}
+    series = {}
+    if "hydro" in args.series:
+        series["hydro"] = (None, 1.0)
+    if "direct" in args.series:
+        series["hydro+direct"] = (DirectGravity, 2.0)
     tree_first = None
-    if not args.no_tree:
+    if "tree" in args.series:
         try:
             from sphkit.treegrav import TreeGravity
         except ImportError as e:  # pragma: no cover
@@ -138,7 +153,8 @@ def main(argv=None):
 
     print("# bench_scaling: one SPH step (AdaptiveH density + hydro forces [+ gravity])")
     print(f"python {platform.python_version()}, numpy {np.__version__}, "
-          f"{platform.machine()}, {os.cpu_count()} CPUs, seed {SEED}, limit {args.limit:g} s")
+          f"{platform.machine()}, {os.cpu_count()} CPUs, seed {SEED}, limit {args.limit:g} s, "
+          f"AdaptiveH engine {engine}")
     if tree_first is not None:
         import numba
         print(f"TreeGravity first call (numba {numba.__version__} import + compile or "
@@ -152,8 +168,8 @@ def main(argv=None):
         particles, spacing = lattice_sphere(n_target)
         n = particles.n
         # the cold solve for h from the uniform guess, once per N and untimed
-        particles.h = AdaptiveH().density(CubicSpline(3), particles.x, particles.m,
-                                          particles.h).h
+        particles.h = AdaptiveH(engine=engine).density(CubicSpline(3), particles.x,
+                                                       particles.m, particles.h).h
         row = {"N": n, "pairs": None}
         for name, (cls, power) in series.items():
             ns, ts = done[name]
@@ -166,7 +182,7 @@ def main(argv=None):
                 row[name] = stopped[name]
                 continue
             repeats = 3 if guess < 2 else (2 if guess < 10 else 1)
-            sim = make_sim(particles, None if cls is None else cls())
+            sim = make_sim(particles, None if cls is None else cls(), engine)
             t, pairs = time_steps(sim, spacing, repeats)
             if row["pairs"] is None:
                 row["pairs"] = pairs

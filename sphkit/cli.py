@@ -48,7 +48,7 @@ def run_scenario(name, overrides=None, out=None, progress=True, figures=True, st
         observers.append(ProgressBar(stream=stream or sys.stderr))
     try:
         report = sim.run(scenario.t_end(params), scenario.output_times(params), observers)
-    except Exception as exc:
+    except BaseException as exc:  # Ctrl-C too: the report says how far it got
         rep = getattr(exc, "report", None)
         if rep is not None:
             rep.write_json(out_dir / "report.json")

@@ -41,7 +41,7 @@ class RunReport:
     """
 
     scenario: str = ""
-    n_particles: int = 0
+    n_particles: int = 0  # all particles, fixed ones included
     n_fixed: int = 0
     dim: int = 0
     t_start: float = 0.0
@@ -88,7 +88,8 @@ class RunReport:
             f"  time       t = {self.t_start:.6g} -> {self.t_end:.6g}",
             f"  cost       {self.wall_time:.3f} s wall, {self.steps} steps, "
             f"{self.rhs_evals} rhs evals, {1e3 * self.time_per_step:.3f} ms/step",
-            f"  timestep   dt in [{self.dt_min:.3g}, {self.dt_max:.3g}]; bound by: {bind or '-'}",
+            f"  timestep   dt in [{self.dt_min:.3g}, {self.dt_max:.3g}] (as proposed; steps cut "
+            f"to land on output times not counted); bound by: {bind or '-'}",
             "  drift      energy " + (f"{self.energy_drift:.3e}" if self.energy_drift ==
                                       self.energy_drift else "n/a (moving wall particles)")
             + ", momentum "

@@ -116,6 +116,9 @@ class Scenario(abc.ABC):
 
     def t_end(self, params: dict) -> float:
         """End time of the run (default: the ``t_end`` parameter)."""
+        if "t_end" not in params:
+            raise ParameterError(f"scenario {self.name!r} declares no 't_end' parameter; "
+                                 "declare one or override Scenario.t_end()")
         return float(params["t_end"])
 
     def output_times(self, params: dict) -> list[float]:

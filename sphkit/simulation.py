@@ -57,8 +57,8 @@ def _check_type(cls, allow_none=False):
         if value is None and allow_none:
             return
         if not isinstance(value, cls):
-            raise ParameterError(f"Simulation.{attribute.name} = {value!r}; expected a "
-                                 f"{cls.__name__}{' or None' if allow_none else ''}")
+            raise ParameterError(f"Simulation.{attribute.name} = {value!r}; expected an "
+                                 f"instance of {cls.__name__}{' or None' if allow_none else ''}")
     return check
 
 
@@ -132,8 +132,8 @@ class Simulation:
         if self.gravity is not None:
             from .gravity import Gravity  # only scenes with gravity import it
             if not isinstance(self.gravity, Gravity):
-                raise ParameterError(f"Simulation.gravity = {self.gravity!r}; expected a "
-                                     "Gravity or None")
+                raise ParameterError(f"Simulation.gravity = {self.gravity!r}; expected an "
+                                     "instance of Gravity or None")
             if self.particles.dim != 3:
                 raise ParameterError("self-gravity needs 3D particles; got "
                                      f"{self.particles.dim}D")
@@ -189,7 +189,8 @@ class Simulation:
         self.rhs_evals += 1
         # a diverging stage (RK substep, leapfrog predictor) must stop as a
         # NumericalError naming the particles, not as scipy's ValueError
-        _check_finite(t, x, v, u, "in a right-hand-side evaluation (try a smaller timestep)")
+        _check_finite(t, x, v, u, "in a right-hand-side evaluation at stage time t "
+                      "(try a smaller timestep)")
         dens = self.smoothing.density(self.kernel, x, p.m, p.h, self.box)
         rho, h = dens.rho, dens.h
         try:
@@ -242,8 +243,10 @@ class Simulation:
         self.t = t
         self.steps += steps
         self._binding[info.constraint] = self._binding.get(info.constraint, 0) + steps
-        self._dt_range[0] = min(self._dt_range[0], dt)
-        self._dt_range[1] = max(self._dt_range[1], dt)
+        # the range of the steps asked for: a step cut short to land on an
+        # output time says nothing about stability
+        self._dt_range[0] = min(self._dt_range[0], info.dt)
+        self._dt_range[1] = max(self._dt_range[1], info.dt)
         self.check_state()
         for ob in self._observers:
             ob.on_step(self, dt, info.constraint)
@@ -257,7 +260,9 @@ class Simulation:
             raise NumericalError(
                 f"t = {self.t:.6g}: internal energy went negative (u = {p.u[idx[0]]:.3e}) at "
                 f"particle(s) {format_indices(idx)} after step {self.steps}; expected u >= 0 "
-                "(try a smaller timestep or the 'energy' timestep constraint)",
+                + ("(the fixed dt is too large: take a smaller one or dt = adaptive)"
+                   if self._fixed_over > 0 else
+                   "(add the 'energy' timestep constraint or lower the Courant number)"),
                 t=self.t, field="u", indices=idx)
 
     # ------------------------------------------------------------------ diagnostics

@@ -16,7 +16,7 @@ What is checked, and against what:
 
   (1 % for the second-order terms). It is sharp: the largest
   :math:`|h-h^*|/(\Omega\,\mathrm{tol}\,h)` measured is 0.9958 at the default
-  tol = 1e-5 and 0.9992 at tol = 1e-3 on the 3D lattice below (0.032 tol,
+  tol = 1e-5 and 0.9992 at tol = 1e-3 on the 3D lattice below (0.0022 tol,
   without Omega, on the Sod tube). The densities are checked against an
   independent brute-force O(N^2) sum at the returned h.
 * **Bounds and failures.** ``h_min``/``h_max`` hold for every particle;
@@ -37,13 +37,13 @@ What is checked, and against what:
   measurable difference; asserted only that both stay within the bound). What
   the Omega terms buy is the first law: with them
   :math:`\dot u_i = (P_i/\rho_i^2)\,\dot\rho_i` for the adaptive-h density
-  (measured to 2.5e-10, the finite-difference floor); with Omega = 1 it is
+  (measured to 3e-10, the finite-difference floor); with Omega = 1 it is
   off by 8.5 % (max over particles), and in an inviscid run the entropy
   function :math:`P/\rho^\gamma` drifts 4x more (rms 1.9e-4 vs 4.4e-5).
   Those two differences are robust and asserted.
 
-Measured on the 2-core development VM (Python 3.11, numpy 2): the whole
-file runs in about 30 s.
+Measured on the 2-core development VM (Python 3.11, numpy 2, shared): the
+whole file runs in about 20-25 s.
 """
 from __future__ import annotations
 
@@ -108,24 +108,32 @@ def relation_error(smoothing, m, rho, h, dim):
 # ----------------------------------------------------------------------
 # the h-rho relation
 # ----------------------------------------------------------------------
+def _engine(name):
+    if name == "numba":
+        pytest.importorskip("numba")
+    return name
+
+
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
 @pytest.mark.parametrize("tol", [None, 1e-3, 1e-10])
-def test_h_rho_relation_3d_gradient(tol):
+def test_h_rho_relation_3d_gradient(tol, engine):
     """3D jittered lattice with a density gradient (periodic, N = 1728).
 
     Measured max |h - h*|/(Omega tol h): 0.9958 (tol = 1e-5, the default),
     0.9992 (1e-3); rho_max/rho_min = 2.29, Omega in [0.83, 1.17]. tol = 1e-10
     failed 72 of 1728 particles (tol = 1e-8: 2) and took 6x longer before the
     fix in ``AdaptiveH.density`` that stops bisecting away from a round-off
-    root.
+    root. Both engines (numpy, compiled numba loop) are checked.
     """
-    smoothing = AdaptiveH() if tol is None else AdaptiveH(tol=tol)
+    kw = {"engine": _engine(engine)}
+    smoothing = AdaptiveH(**kw) if tol is None else AdaptiveH(tol=tol, **kw)
     n = 12
     x = gradient_lattice(n, seed=1)
     N = len(x)
     m = np.full(N, 1.0 / N)
     kernel = CubicSpline(3)
     dens = smoothing.density(kernel, x, m, np.full(N, 1.2 / n), BOX)
-    print(f"tol = {smoothing.tol}")
+    print(f"tol = {smoothing.tol}, engine = {engine}")
     assert dens.failed.size == 0, dens.failed
     # the problem is not trivially uniform
     assert dens.rho.max() / dens.rho.min() > 2.0
@@ -141,7 +149,7 @@ def test_h_rho_relation_3d_gradient(tol):
 def test_h_rho_relation_sod_refresh():
     """The 1D Sod set-up (plugin ``sod``: adaptive h, eta = 1, fixed buffers)
     after ``Simulation.refresh()``: every particle, buffers included, obeys the
-    bound; measured max |h - h*|/h = 0.032 tol, no failures.
+    bound; measured max |h - h*|/h = 0.0022 tol, no failures.
     """
     sim = get_scenario("sod").build(get_scenario("sod").resolve({}))
     assert isinstance(sim.smoothing, AdaptiveH)
@@ -157,7 +165,8 @@ def test_h_rho_relation_sod_refresh():
     np.testing.assert_allclose(p.rho, brute_density(sim.kernel, p.x, p.m, p.h), rtol=1e-12)
 
 
-def test_h_bounds_respected_and_pinned_particles_failed():
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_h_bounds_respected_and_pinned_particles_failed(engine):
     """h_min/h_max that bind: every h stays inside; the particles pinned at a
     bound (within 2 tol of it) are exactly those whose unbounded h lies outside, and exactly those
     reported failed; the others still obey the h-rho relation. In this gather
@@ -169,7 +178,8 @@ def test_h_bounds_respected_and_pinned_particles_failed():
     N = len(x)
     m = np.full(N, 1.0 / N)
     kernel = CubicSpline(3)
-    free = AdaptiveH().density(kernel, x, m, np.full(N, 1.2 / n), BOX)
+    engine = _engine(engine)
+    free = AdaptiveH(engine=engine).density(kernel, x, m, np.full(N, 1.2 / n), BOX)
     assert free.failed.size == 0
     hs = np.sort(free.h)
     tol = AdaptiveH().tol
@@ -183,7 +193,7 @@ def test_h_bounds_respected_and_pinned_particles_failed():
         return 0.5 * (hs[best] + hs[best + 1])
 
     h_min, h_max = bound_near(N // 5), bound_near(4 * N // 5)
-    s = AdaptiveH(h_min=h_min, h_max=h_max)
+    s = AdaptiveH(h_min=h_min, h_max=h_max, engine=engine)
     dens = s.density(kernel, x, m, np.full(N, 1.2 / n), BOX)
     assert dens.h.min() >= h_min and dens.h.max() <= h_max
     must_pin = np.flatnonzero((free.h < h_min) | (free.h > h_max))
@@ -199,7 +209,7 @@ def test_h_bounds_respected_and_pinned_particles_failed():
     assert np.all(err[inside] <= 1.01 * dens.omega[inside] * s.tol)
     assert np.all(np.isfinite(dens.rho)) and np.all(np.isfinite(dens.omega))
     # bounds that do not bind change nothing beyond the tolerance
-    loose = AdaptiveH(h_min=0.5 * hs[0], h_max=2 * hs[-1]).density(
+    loose = AdaptiveH(h_min=0.5 * hs[0], h_max=2 * hs[-1], engine=engine).density(
         kernel, x, m, np.full(N, 1.2 / n), BOX)
     assert loose.failed.size == 0
     np.testing.assert_allclose(loose.h, free.h, rtol=3 * tol)
@@ -273,7 +283,7 @@ def test_gradh_terms_give_first_law():
     r"""du_i/dt from hydro_forces (inviscid) against (P_i/rho_i^2) drho_i/dt,
     with drho/dt by a central difference of the adaptive-h density along a
     smooth velocity field (eps = 1e-5, tol = 1e-10). Measured max error
-    relative to max |drho/dt|: 2.5e-10 with grad-h, 8.5e-2 with Omega = 1.
+    relative to max |drho/dt|: 3.1e-10 with grad-h, 8.5e-2 with Omega = 1.
     """
     n = 12
     x = gradient_lattice(n, seed=3)

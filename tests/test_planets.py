@@ -1,5 +1,6 @@
 """Jupiter-like planets: profile, placement, relaxation, cache, equilibrium, orbit,
-collision conservation, rotation, tables and the remnant analysis.
+collision conservation, rotation, tables, the scenarios (remnant analysis:
+tests/test_remnant.py).
 
 Reference numbers (shared/VERIFY.md, n = 1 polytrope in G = M = R = 1):
 K = 2/pi, rho_c = pi/4, W = -3/4, U = 1/4; half the mass inside 0.6066 R,
@@ -9,17 +10,15 @@ touch at sqrt(2) after 1.72.
 from __future__ import annotations
 
 import json
-import os
 import time
 
 import numpy as np
 import pytest
 
-from sphkit import IdealGas, Particles
+from sphkit import IdealGas
 from sphkit.errors import ParameterError, ParticleError
 from sphkit.gravity import DirectGravity
 
-from sphkit_planets import cache as pcache
 from sphkit_planets.cache import CACHE_STATS, PlanetSpec, build_planet, planet_cache_dir
 from sphkit_planets.collision import approach_orbit, escape_speed, place_bodies
 from sphkit_planets.planet import (central_density, enclosed_mass, half_mass_radius,
@@ -41,8 +40,8 @@ def relaxed600(cache_root):
     t0 = time.perf_counter()
     planet = build_planet(PlanetSpec(n=600), cache_dir=cache_root)
     print(f"relaxed 600 particles in {time.perf_counter() - t0:.1f} s: residual "
-          f"{planet.residual:.3e} after {planet.info['t_relax']:.1f} t_dyn, "
-          f"E_kin/|W| = {planet.info['ekin_ratio']:.2e}")
+          f"{planet.residual:.3e}, creep {planet.info['creep']:.1e} after "
+          f"{planet.info['t_relax']:.1f} t_dyn, E_kin/|W| = {planet.info['ekin_ratio']:.2e}")
     return planet
 
 
@@ -98,6 +97,7 @@ def test_relaxed_planet_meets_criterion(relaxed600):
     p = relaxed600
     assert p.info["converged"]
     assert p.residual < p.spec.tol
+    assert p.info["creep"] < p.spec.creep_tol
     assert p.info["ekin_ratio"] < 1e-4
     # the softened, discrete W is close to -3/4 (softening makes it a bit less bound)
     assert p.info["W"] == pytest.approx(-0.75, rel=0.05)
@@ -181,8 +181,8 @@ def test_isolated_planet_600_stays_in_equilibrium(relaxed600):
 @pytest.mark.slow
 def test_isolated_planet_2400_stays_in_equilibrium(cache_root):
     planet = build_planet(PlanetSpec(n=2400), cache_dir=cache_root)
-    print(f"relaxed 2400: residual {planet.residual:.3e}, {planet.info['t_relax']:.1f} t_dyn, "
-          f"{planet.info['wall_time']:.0f} s")
+    print(f"relaxed 2400: residual {planet.residual:.3e}, creep {planet.info['creep']:.1e}, "
+          f"{planet.info['t_relax']:.1f} t_dyn, {planet.info['wall_time']:.0f} s")
     assert planet.info["converged"]
     o = _evolve_isolated(planet, 5.0)
     _check_equilibrium(o, 0.03)
@@ -194,11 +194,14 @@ def test_spun_planet_angular_momentum_is_I_omega(spun300):
     p = spun300.scaled(M, R, G)
     omega = 0.289 * np.sqrt(G * M / R**3)
     L = np.cross(p.x, p.m[:, None] * p.v).sum(axis=0)
-    Izz = float(np.sum(p.m * (p.x[:, 0]**2 + p.x[:, 1]**2)))
+    # the inertia tensor of the particles: L = I . Omega (products of inertia included)
+    r2 = np.einsum("ij,ij->i", p.x, p.x)
+    inertia = np.eye(3) * np.sum(p.m * r2) - np.einsum("i,ij,ik->jk", p.m, p.x, p.x)
+    assert np.allclose(L, inertia @ [0.0, 0.0, omega], rtol=0, atol=1e-12 * L[2])
+    Izz, Ixx = inertia[2, 2], inertia[0, 0]
     assert L[2] == pytest.approx(Izz * omega, rel=1e-12)
-    assert np.hypot(L[0], L[1]) < 1e-12 * L[2]
+    assert np.hypot(L[0], L[1]) < 0.01 * L[2]        # nearly symmetric about z
     # a rotating planet relaxes oblate: larger moment of inertia about the spin axis
-    Ixx = float(np.sum(p.m * (p.x[:, 1]**2 + p.x[:, 2]**2)))
     print(f"spun planet: I_zz / I_xx = {Izz / Ixx:.4f}")
     assert Izz / Ixx > 1.01
     assert spun300.info["converged"]
@@ -267,7 +270,7 @@ def test_short_collision_conserves_momentum_and_energy(spun300):
     assert body.sum() == p2.n
     sim = planet_simulation(parts, eos=IdealGas(gamma=2.0), gravity="direct")
     assert isinstance(sim.gravity, DirectGravity)
-    t_end = app.t_contact + 0.5          # through first contact
+    t_end = app.t_contact + 1.0          # through first contact
     rep = sim.run(t_end, output_times=[app.t_contact])
     c0, c1 = rep.conserved[0], rep.conserved[-1]
     dP = np.linalg.norm(np.subtract(c1["momentum"], c0["momentum"])) / c0["momentum_scale"]
@@ -342,64 +345,6 @@ def test_table_empty_and_duplicates(tmp_path):
         read_columns(tmp_path / "missing.txt")
 
 
-# ---------------------------------------------------------------------- remnant
-def test_remnant_of_a_blob_and_fast_particles():
-    from sphkit.analysis.remnant import largest_remnant
-
-    rng = np.random.default_rng(SEED)
-    print(f"seed = {SEED}")
-    nb, nf, ns = 400, 12, 30
-    # a uniform sphere (R = 1, M = 1) spinning slowly, with small random motions
-    r = np.cbrt(rng.uniform(0, 1, nb))
-    d = rng.normal(size=(nb, 3))
-    xb = d / np.linalg.norm(d, axis=1)[:, None] * r[:, None]
-    omega = np.array([0.0, 0.0, 0.3])
-    vb = np.cross(omega, xb) + 0.05 * rng.normal(size=(nb, 3))
-    # fast particles leaving at 5 v_esc, and a small far-away clump bound to itself only
-    xf = rng.normal(size=(nf, 3)) * 0.3 + [3.0, 0, 0]
-    vf = rng.normal(size=(nf, 3)) + [5 * np.sqrt(2), 0, 0]
-    xs = rng.normal(size=(ns, 3)) * 0.05 + [0, 30.0, 0]
-    vs = np.tile([0.0, 0.5, 0.0], (ns, 1))
-    x = np.concatenate([xb, xf, xs]) + [10.0, -5.0, 2.0]
-    v = np.concatenate([vb, vf, vs]) + [0.5, 0.1, 0.0]
-    m = np.concatenate([np.full(nb, 1.0 / nb), np.full(nf, 0.002), np.full(ns, 0.001)])
-    h = np.full(m.size, 0.05)
-    res = largest_remnant(x, v, m, h)
-    assert res.converged
-    assert res.bound[:nb].all() and not res.bound[nb:].any()
-    assert res.mass == pytest.approx(1.0)
-    assert res.ejected_mass == pytest.approx(nf * 0.002)
-    assert res.ejected[nb:nb + nf].all() and not res.ejected[:nb].any()
-    assert res.debris_mass == pytest.approx(ns * 0.001)
-    assert np.allclose(res.v_com, np.average(vb, axis=0, weights=m[:nb]) + [0.5, 0.1, 0.0])
-    assert res.omega[2] == pytest.approx(0.3, rel=0.1)
-    assert res.period == pytest.approx(2 * np.pi / np.linalg.norm(res.omega))
-    # starting from the densest particle finds the same blob
-    rho = np.concatenate([np.full(nb, 1.0), np.full(nf, 0.01), np.full(ns, 0.5)])
-    assert np.array_equal(largest_remnant(x, v, m, h, rho=rho, seed="density").bound,
-                          res.bound)
-
-
-def test_remnant_of_two_separated_bodies_is_the_bigger_one():
-    from sphkit.analysis.remnant import largest_remnant
-
-    x1, m1 = place_particles(300)
-    x2, m2 = place_particles(100, M=0.3, R=0.7)
-    x = np.concatenate([x1, x2 + [20.0, 0, 0]])
-    v = np.concatenate([np.zeros((300, 3)), np.tile([0.0, 0.1, 0], (100, 1))])
-    m = np.concatenate([m1, m2])
-    rho = np.concatenate([polytrope_density(np.linalg.norm(x1, axis=1)),
-                          polytrope_density(np.linalg.norm(x2, axis=1), 0.3, 0.7)])
-    h = 1.2 * np.cbrt(m / np.maximum(rho, 0.05))     # SPH-like smoothing lengths
-    # bound to each other (0.1 < v_esc = 0.36 at 20 R): pure binding counts both ...
-    assert largest_remnant(x, v, m, h).mass == pytest.approx(1.3)
-    # ... the friends-of-friends clump of the seed keeps the companion out
-    res = largest_remnant(x, v, m, h, link=2.0)
-    assert res.mass == pytest.approx(1.0)
-    assert res.bound[:300].all() and not res.bound[300:].any()
-    assert res.ejected_mass == 0.0 and res.debris_mass == pytest.approx(0.3)
-
-
 # ---------------------------------------------------------------------- scenarios
 def test_scenarios_resolve_units():
     from sphkit.scenarios import get_scenario
@@ -407,7 +352,7 @@ def test_scenarios_resolve_units():
 
     sc = get_scenario("planet-collision")
     p = sc.resolve({})
-    assert (p["n"], p["b"], p["omega1"], p["units"]) == (600, 0.6, 0.289, "code")
+    assert (p["n"], p["b"], p["omega1"], p["units"]) == (600, 0.5, 0.289, "code")
     si = sc.resolve({"units": "si", "mass2": 5e26})
     assert si["mass1"] == M_JUPITER and si["radius2"] == R_JUPITER and si["mass2"] == 5e26
     assert si["omega1"] == pytest.approx(1.76e-4, rel=2e-3)

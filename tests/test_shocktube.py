@@ -283,4 +283,8 @@ def test_toro2_near_vacuum_runs_finite():
     err = report.final_errors
     assert err["v"] <= 0.0075  # measured 5.76e-3
     assert err["rho"] <= 0.0076  # measured 5.81e-3
-    assert 0.05 < report.energy_drift < 0.1  # the buffers' work, see above
+    # moving buffer particles do work, so the report claims no energy drift ...
+    assert np.isnan(report.energy_drift)
+    # ... and the energy the moving particles did lose is that work, p A v t on each side
+    e0, e1 = report.conserved[0]["E_tot"], report.conserved[-1]["E_tot"]
+    assert 0.05 < (e0 - e1) / e0 < 0.1, (e0, e1)  # measured 7.8e-2; 2*0.4*2*0.15/3 = 0.08

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 from pathlib import Path
 
@@ -30,9 +31,11 @@ __all__ = ["PlanetSpec", "RelaxedPlanet", "build_planet", "planet_cache_dir",
            "relaxed_from_table", "CACHE_STATS", "CACHE_VERSION"]
 
 #: bump when the placement or relaxation changes, so old cache entries are ignored
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 #: counters of :func:`build_planet` / :func:`relaxed_from_table` in this process
 CACHE_STATS = {"hits": 0, "misses": 0, "writes": 0}
+
+_log = logging.getLogger("sphkit.planets")
 
 
 # ----------------------------------------------------------------------
@@ -69,6 +72,8 @@ class PlanetSpec:
         Damping time [t_dyn].
     tol : float
         Force-residual criterion (see :func:`relax`).
+    creep_tol : float
+        Largest relative change of the half-mass radius over the last t_dyn.
     t_min, t_max : float
         Shortest and longest relaxation [t_dyn].
     """
@@ -80,6 +85,7 @@ class PlanetSpec:
     eta: float = attrs.field(default=1.2, converter=float, validator=_positive)
     tau: float = attrs.field(default=0.3, converter=float, validator=_positive)
     tol: float = attrs.field(default=0.01, converter=float, validator=_positive)
+    creep_tol: float = attrs.field(default=1e-3, converter=float, validator=_positive)
     t_min: float = attrs.field(default=2.0, converter=float)
     t_max: float = attrs.field(default=30.0, converter=float, validator=_positive)
 
@@ -181,15 +187,20 @@ def build_planet(spec: PlanetSpec | None = None, cache: bool = True, cache_dir=N
             CACHE_STATS["hits"] += 1
             return hit
         CACHE_STATS["misses"] += 1
+    _log.info("relaxing a %d-particle planet (omega = %g); it will be cached as %s",
+              spec.n, spec.omega, path if cache else "(not cached)")
     x, m = place_particles(spec.n, lattice=spec.lattice, seed=spec.seed)
     r = relax(x, m, K=polytrope_K(), omega=(0.0, 0.0, spec.omega), eta=spec.eta,
-              tau=spec.tau, tol=spec.tol, t_min=spec.t_min, t_max=spec.t_max,
-              gravity=gravity)
-    info = {k: r[k] for k in ("residual", "ekin_ratio", "t_relax", "steps", "wall_time",
-                              "converged", "W")}
+              tau=spec.tau, tol=spec.tol, creep_tol=spec.creep_tol, t_min=spec.t_min,
+              t_max=spec.t_max, gravity=gravity)
+    info = {k: r[k] for k in ("residual", "ekin_ratio", "creep", "t_relax", "steps",
+                              "wall_time", "converged", "W")}
     info["history"] = r["history"].tolist()
     info["criterion"] = (f"RMS net acceleration (no damping, rotating frame) / RMS gravity "
-                         f"< {spec.tol:g} after >= {spec.t_min:g} t_dyn")
+                         f"< {spec.tol:g} and |change of the half-mass radius| over 1 t_dyn "
+                         f"< {spec.creep_tol:g}, after >= {spec.t_min:g} t_dyn")
+    _log.info("relaxed in %.1f s (%.1f t_dyn): force residual %.3g, E_kin/|W| %.2e",
+              r["wall_time"], r["t_relax"], r["residual"], r["ekin_ratio"])
     planet = RelaxedPlanet(spec=spec, info=info, from_cache=False,
                            path=path if cache else None,
                            **{k: r[k] for k in _ARRAYS})
@@ -207,9 +218,9 @@ def _file_key(path: Path, settings: dict) -> str:
 
 
 def relaxed_from_table(path, G: float = 1.0, omega: float = 0.0, eta: float = 1.2,
-                       tau: float = 0.3, tol: float = 0.01, t_min: float = 2.0,
-                       t_max: float = 30.0, cache: bool = True, cache_dir=None,
-                       gravity: str = "auto"):
+                       tau: float = 0.3, tol: float = 0.01, creep_tol: float = 1e-3,
+                       t_min: float = 2.0, t_max: float = 30.0, cache: bool = True,
+                       cache_dir=None, gravity: str = "auto"):
     """Relax the planet of a particle table (``x y z vx vy vz m rho p``) in its own units.
 
     ``K`` is fitted as the mass-weighted mean of ``p / rho^2`` (the table is
@@ -226,7 +237,7 @@ def relaxed_from_table(path, G: float = 1.0, omega: float = 0.0, eta: float = 1.
         raise ParameterError(f"{path}: all pressures are zero; cannot fit P = K rho^2 to "
                              "relax the planet (use relax = false to take it as it is)")
     settings = {"G": G, "omega": omega, "eta": eta, "tau": tau, "tol": tol,
-                "t_min": t_min, "t_max": t_max, "K": K}
+                "creep_tol": creep_tol, "t_min": t_min, "t_max": t_max, "K": K}
     key = _file_key(Path(path), settings)
     target = planet_cache_dir(cache_dir) / f"table-{Path(path).stem[:40]}-{key}.npz"
     spec = PlanetSpec(n=int(cols["m"].size), omega=0.0)  # shape check only
@@ -239,9 +250,10 @@ def relaxed_from_table(path, G: float = 1.0, omega: float = 0.0, eta: float = 1.
         CACHE_STATS["misses"] += 1
     first = read_table(path, gamma=2.0, eta=eta)
     r = relax(first.x, first.m, K=K, G=G, omega=(0.0, 0.0, omega), eta=eta, tau=tau,
-              tol=tol, t_min=t_min, t_max=t_max, gravity=gravity, h=first.h)
-    info = {k: r[k] for k in ("residual", "ekin_ratio", "t_relax", "steps", "wall_time",
-                              "converged", "W")}
+              tol=tol, creep_tol=creep_tol, t_min=t_min, t_max=t_max, gravity=gravity,
+              h=first.h)
+    info = {k: r[k] for k in ("residual", "ekin_ratio", "creep", "t_relax", "steps",
+                              "wall_time", "converged", "W")}
     info.update(history=r["history"].tolist(), K=K, source=str(path))
     planet = RelaxedPlanet(spec=spec, info=info, **{k: r[k] for k in _ARRAYS})
     if cache:

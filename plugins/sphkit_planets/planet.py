@@ -38,8 +38,11 @@ is measured (the RMS net acceleration in the rotating frame against the RMS
 gravitational one; it does not depend on the damping time, unlike the
 kinetic energy of the damped flow, which is also recorded as
 :math:`E_{kin}/|W|`). The relaxation stops once :math:`\epsilon_a <`
-``tol`` (default 0.01) after at least ``t_min`` dynamical times, or at
-``t_max`` (the result then says ``converged = False``). The velocities are
+``tol`` (default 0.01) *and* the half-mass radius has changed by less than
+``creep_tol`` (default 1e-3, relative) over the last dynamical time -- the
+force residual is dominated by particle noise and misses a slow, coherent
+contraction of the outer layers -- after at least ``t_min`` dynamical times,
+or at ``t_max`` (the result then says ``converged = False``). The velocities are
 finally set exactly to :math:`\boldsymbol\Omega\times\mathbf x` and
 ``u = K rho`` from the SPH density. Caching: :mod:`sphkit_planets.cache`.
 """
@@ -223,12 +226,15 @@ def _h_guess(m, rho, eta):
 
 def planet_simulation(particles: Particles, G: float = 1.0, eta: float = 1.2,
                       eos=None, gravity: str = "auto", forces=(), name: str = "planet",
-                      alpha: float = 1.0, beta: float = 2.0):
+                      alpha: float = 1.0, beta: float = 2.0, timestep=None):
     """A Simulation of self-gravitating gas with the planet components.
 
-    CubicSpline(3), ``eos`` (default IdealGas(gamma=2)), MonaghanViscosity,
-    AdaptiveH(eta), Leapfrog (adaptive step), ``choose_gravity(n, gravity, G)``.
+    CubicSpline(3), ``eos`` (default IdealGas(gamma=2)), MonaghanViscosity(alpha,
+    beta), AdaptiveH(eta), Leapfrog (adaptive step), ``choose_gravity(n,
+    gravity, G)``, ``timestep`` (default: the TimestepPolicy default, CFL 0.3
+    and the force criterion).
     """
+    from sphkit import TimestepPolicy
     from sphkit.gravity import choose_gravity
 
     return Simulation(particles=particles, kernel=CubicSpline(3),
@@ -236,24 +242,28 @@ def planet_simulation(particles: Particles, G: float = 1.0, eta: float = 1.2,
                       viscosity=MonaghanViscosity(alpha=alpha, beta=beta),
                       gravity=choose_gravity(particles.n, gravity, G=G),
                       integrator=Leapfrog(), smoothing=AdaptiveH(eta=eta), forces=forces,
+                      timestep=timestep if timestep is not None else TimestepPolicy(),
                       name=name)
 
 
 def relax(x, m, K: float, G: float = 1.0, omega=(0.0, 0.0, 0.0), eta: float = 1.2,
-          tau: float = 0.3, tol: float = 0.01, t_min: float = 2.0, t_max: float = 30.0,
-          check_every: float = 0.5, gravity: str = "auto", h=None) -> dict:
+          tau: float = 0.3, tol: float = 0.01, creep_tol: float = 1e-3, t_min: float = 2.0,
+          t_max: float = 30.0, check_every: float = 0.5, gravity: str = "auto",
+          h=None) -> dict:
     """Relax particles ``x``, ``m`` with ``P = K rho^2`` to a (rotating) equilibrium.
 
     Times (``tau``, ``t_min``, ``t_max``, ``check_every``) are in dynamical
     times ``sqrt(R^3 / G M)``, R the largest distance from the centre of mass.
     Stops when the force residual (RMS net acceleration without the damping,
     in the frame rotating at ``omega``, over RMS gravitational acceleration,
-    both mass-weighted) is below ``tol``, after at least ``t_min``.
+    both mass-weighted) is below ``tol`` and the half-mass radius has changed
+    by less than ``creep_tol`` (relative) over the last dynamical time, after
+    at least ``t_min``.
 
-    Returns ``dict(x, v, m, u, h, rho, residual, ekin_ratio, history, t_relax,
-    steps, wall_time, converged, W)``: ``v = omega x x`` exactly, ``u = K rho``
+    Returns ``dict(x, v, m, u, h, rho, residual, ekin_ratio, creep, history,
+    t_relax, steps, wall_time, converged, W)``: ``v = omega x x`` exactly, ``u = K rho``
     (for ``IdealGas(gamma=2)``), ``history`` rows ``(t/t_dyn, E_kin/|W|,
-    force residual)``.
+    force residual, half-mass radius / R)``.
     """
     x = np.asarray(x, dtype=float)
     m = np.asarray(m, dtype=float)
@@ -283,8 +293,11 @@ def relax(x, m, K: float, G: float = 1.0, omega=(0.0, 0.0, 0.0), eta: float = 1.
                 - np.cross(om, np.cross(om, p.x)))
         res = float(np.sqrt(np.sum(p.m * np.einsum("ij,ij->i", anet, anet))
                             / np.sum(p.m * np.einsum("ij,ij->i", ag, ag))))
-        history.append((sim.t / tdyn, ek, res))
-        if sim.t / tdyn >= t_min - 1e-9 and res < tol:
+        rh = half_mass_radius(p.x, p.m) / R
+        history.append((sim.t / tdyn, ek, res, rh))
+        back = [row[3] for row in history if row[0] <= sim.t / tdyn - 1.0 + 1e-9]
+        creep = abs(rh - back[-1]) / rh if back else np.inf
+        if sim.t / tdyn >= t_min - 1e-9 and res < tol and creep < creep_tol:
             converged = True
             break
         if sim.t / tdyn >= t_max - 1e-9:
@@ -293,6 +306,6 @@ def relax(x, m, K: float, G: float = 1.0, omega=(0.0, 0.0, 0.0), eta: float = 1.
     xc = p.x - np.average(p.x, axis=0, weights=p.m)
     return {"x": xc, "v": np.cross(om, xc), "m": p.m.copy(), "u": K * p.rho,
             "h": p.h.copy(), "rho": p.rho.copy(), "residual": history[-1][2],
-            "ekin_ratio": history[-1][1], "history": np.array(history),
+            "ekin_ratio": history[-1][1], "creep": creep, "history": np.array(history),
             "t_relax": sim.t / tdyn, "steps": sim.steps,
             "wall_time": time.perf_counter() - wall0, "converged": converged, "W": -W}

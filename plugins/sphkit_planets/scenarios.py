@@ -112,14 +112,13 @@ class _PlanetBase(Scenario):
         return planet.scaled(M, R, G), info
 
     def simulation(self, params, particles, name):
-        from sphkit import MonaghanViscosity  # noqa: F401  (documented component)
-
-        sim = planet_simulation(particles, G=self._G(params), eta=params["eta"],
-                                eos=IdealGas(gamma=2.0), gravity=params["gravity"],
-                                name=name, alpha=params["alpha"], beta=params["beta"])
-        sim.timestep = TimestepPolicy(constraints=(CFL(params["cfl"]), ForceCriterion(),
-                                                   EnergyCriterion()))
-        return sim
+        """CubicSpline(3), IdealGas(2), MonaghanViscosity, AdaptiveH, Leapfrog, gravity."""
+        policy = TimestepPolicy(constraints=(CFL(params["cfl"]), ForceCriterion(),
+                                             EnergyCriterion()))
+        return planet_simulation(particles, G=self._G(params), eta=params["eta"],
+                                 eos=IdealGas(gamma=2.0), gravity=params["gravity"],
+                                 name=name, alpha=params["alpha"], beta=params["beta"],
+                                 timestep=policy)
 
     def check(self, params):
         if params["n"] < 8:
@@ -198,16 +197,16 @@ class PlanetCollision(_PlanetBase):
         omega2=Param(0.289, "1/time", "spin of planet 2 about z"),
         period1=Param(0.0, "time", "spin period of planet 1; overrides omega1 when not 0"),
         period2=Param(0.0, "time", "spin period of planet 2; overrides omega2 when not 0"),
-        b=Param(0.6, "R1+R2", "impact parameter at contact, sin of the impact angle "
+        b=Param(0.5, "R1+R2", "impact parameter at contact, sin of the impact angle "
                 "(0 head-on, 1 grazing)"),
         v_contact=Param(1.0, "", "relative speed at contact, in units of v_unit"),
         v_unit=Param("v_esc", "", "unit of v_contact: the mutual escape speed "
                      "sqrt(2G(M1+M2)/(R1+R2)), or the unit system's speed",
                      choices=("v_esc", "speed")),
-        separation=Param(2.0, "R1+R2", "centre distance at the start"),
+        separation=Param(1.5, "R1+R2", "centre distance at the start"),
         table1=Param("", "", "particle table for planet 1 instead of a generated one"),
         table2=Param("", "", "particle table for planet 2"),
-        t_end=Param(20.0, "time", "end time (code unit = 1642 s)"),
+        t_end=Param(30.0, "time", "end time (code unit = 1642 s)"),
     )
 
     def check(self, params):

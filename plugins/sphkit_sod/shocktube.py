@@ -5,11 +5,14 @@ import numpy as np
 
 from sphkit import (IdealGas, MonaghanViscosity, Particles, Simulation, TimestepPolicy,
                     get_kernel, get_integrator)
-from sphkit.errors import ParameterError
+from sphkit.errors import ParameterError, did_you_mean
 from sphkit.scenarios import Param, Scenario
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
 
-#: named Riemann problems: (rho, v, p) left, right
+#: named Riemann problems: (rho, v, p) left, right, and the end time of each
+#: (Toro 2009, table 4.1; Liu & Liu 2003; Sod 1978)
+PRESET_T_END = {"liu-liu": 0.2, "sod": 0.2, "toro2": 0.15, "toro3": 0.012, "toro4": 0.035,
+                "toro5": 0.035}
 PRESETS = {
     "liu-liu": ((1.0, 0.0, 1.0), (0.25, 0.0, 0.1795)),
     "sod": ((1.0, 0.0, 1.0), (0.125, 0.0, 0.1)),
@@ -22,7 +25,8 @@ PRESETS = {
 
 def _common_params(**defaults):
     p = {
-        "preset": Param("custom", "", "named left/right states; 'custom' uses rho_l ... p_r",
+        "preset": Param("custom", "", "named left/right states and their usual end time "
+                        "(unless t_end is set); 'custom' uses rho_l ... p_r",
                         choices=("custom",) + tuple(PRESETS)),
         "rho_l": Param(1.0, "", "left density"),
         "v_l": Param(0.0, "", "left velocity"),
@@ -41,11 +45,12 @@ def _common_params(**defaults):
         "h": Param(0.015, "length", "smoothing length for smoothing=constant; 0 = "
                    "h_factor times the coarser spacing"),
         "h_factor": Param(1.2, "", "eta in h = eta m/rho (adaptive) or h/dx (h = 0)"),
-        "kernel": Param("cubic", "", "smoothing kernel",
-                        choices=("cubic", "wendland2", "wendland4", "quintic")),
-        "integrator": Param("rk4", "", "time integrator",
-                            choices=("rk4", "leapfrog", "heun", "euler", "solve_ivp")),
-        "dt": Param(0.005, "time", "fixed step; 0 = adaptive (CFL + force criteria)"),
+        "kernel": Param("cubic", "", "smoothing kernel: any registered name "
+                        "(cubic, wendland2, wendland4, quintic, or a plugin's)"),
+        "integrator": Param("rk4", "", "time integrator: any registered name "
+                            "(rk4, leapfrog, heun, euler, solve_ivp, or a plugin's)"),
+        "dt": Param(0.005, "time", "fixed step; 0 = adaptive (CFL, force and energy "
+                    "criteria)"),
         "cfl": Param(0.3, "", "Courant number of the adaptive step"),
         "alpha": Param(1.0, "", "Monaghan viscosity alpha"),
         "beta": Param(1.0, "", "Monaghan viscosity beta"),
@@ -74,7 +79,23 @@ class ShockTube(Scenario):
         return ((params["rho_l"], params["v_l"], params["p_l"]),
                 (params["rho_r"], params["v_r"], params["p_r"]))
 
+    def resolve(self, overrides=None):
+        """As :meth:`Scenario.resolve`; a preset chosen here also brings its end time,
+        unless ``t_end`` is given too."""
+        overrides = dict(overrides or {})
+        values = super().resolve(overrides)
+        if "preset" in overrides and values["preset"] != "custom" and "t_end" not in overrides:
+            values["t_end"] = PRESET_T_END[values["preset"]]
+        return values
+
     def check(self, params):
+        from sphkit.integrators import INTEGRATORS
+        from sphkit.kernels import KERNELS
+
+        for key, known in (("kernel", KERNELS), ("integrator", INTEGRATORS)):
+            if params[key] not in known:
+                raise ParameterError(f"{key} = {params[key]!r}{did_you_mean(params[key], known)}; "
+                                     f"registered: {', '.join(sorted(known))}")
         (rl, vl, pl), (rr, vr, pr) = self.states(params)
         for name, val in (("rho_l", rl), ("rho_r", rr)):
             if not val > 0:
@@ -145,7 +166,11 @@ class ShockTube(Scenario):
         kernel = get_kernel(params["kernel"], 1)
         dt = params["dt"] or None
         integ = params["integrator"]
-        integrator = get_integrator(integ) if integ == "solve_ivp" else get_integrator(integ, dt=dt)
+        from sphkit.integrators import INTEGRATORS
+        import attrs
+
+        takes_dt = "dt" in attrs.fields_dict(INTEGRATORS[integ])
+        integrator = get_integrator(integ, dt=dt) if takes_dt else get_integrator(integ)
         if params["smoothing"] == "adaptive":
             from sphkit.smoothing import AdaptiveH
             smoothing = AdaptiveH(eta=params["h_factor"])

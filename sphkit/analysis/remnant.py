@@ -34,10 +34,15 @@ potential of all particles. The rest is bound debris (``debris_mass``):
 satellites, a second body or fall-back material.
 
 The **spin** is the remnant's angular momentum about its centre of mass,
-:math:`\mathbf L = \sum m (\mathbf x - \mathbf x_c)\times(\mathbf v - \mathbf v_c)`;
-the angular velocity is :math:`\boldsymbol\omega = I^{-1}\mathbf L` with the
-inertia tensor :math:`I` of the remnant's particles (exact for solid-body
-rotation), the period :math:`2\pi/|\boldsymbol\omega|`.
+:math:`\mathbf L = \sum m (\mathbf x - \mathbf x_c)\times(\mathbf v - \mathbf v_c)`.
+A merged body rotates differentially and carries a loosely bound, extended
+envelope that dominates its moment of inertia, so the angular velocity is
+measured on its *core*, the remnant's particles inside the radius that holds
+``core_fraction`` (default half) of its mass:
+:math:`\boldsymbol\omega = I_{core}^{-1}\mathbf L_{core}` with the inertia
+tensor of those particles (exact for solid-body rotation); the period is
+:math:`2\pi/|\boldsymbol\omega|`. ``omega_rigid`` is :math:`I^{-1}\mathbf L` of
+the whole remnant, the rate of a rigid body with the same L and I.
 
 Cost: each iteration is a direct sum over N targets times the remnant's
 particles, in chunks (about 1 s for 10^4 x 10^4 pairs).
@@ -72,9 +77,11 @@ class RemnantResult:
     spin : (3,) array
         Angular momentum of the remnant about its centre of mass.
     omega : (3,) array
-        Angular velocity ``I^-1 L``.
+        Angular velocity of the core, ``I_core^-1 L_core``.
     period : float
         ``2 pi / |omega|`` (``inf`` if it does not rotate).
+    omega_rigid : (3,) array
+        ``I^-1 L`` of the whole remnant.
     iterations : int
     converged : bool
         The bound set stopped changing before ``max_iter``.
@@ -92,6 +99,7 @@ class RemnantResult:
     period: float
     iterations: int
     converged: bool
+    omega_rigid: np.ndarray = attrs.field(factory=lambda: np.zeros(3))
 
     def summary(self, total_mass: float | None = None) -> dict:
         """Plain numbers for JSON (fractions of ``total_mass`` if given)."""
@@ -100,7 +108,8 @@ class RemnantResult:
              "n_ejected": int(self.ejected.sum()), "remnant_com": self.com.tolist(),
              "remnant_velocity": self.v_com.tolist(), "spin_angular_momentum":
              self.spin.tolist(), "spin_omega": self.omega.tolist(),
-             "spin_period": self.period, "iterations": self.iterations,
+             "spin_period": self.period, "spin_omega_rigid": self.omega_rigid.tolist(),
+             "iterations": self.iterations,
              "converged": self.converged}
         if total_mass:
             d.update(remnant_fraction=self.mass / total_mass,
@@ -181,7 +190,8 @@ def clump_of(x, h, start: int, link: float = 2.0) -> np.ndarray:
 def largest_remnant(x, v, m, h=None, G: float = 1.0, rho=None, u=None,
                     seed: str = "potential", include_thermal: bool = False,
                     max_iter: int = 100, k_seed: int | None = None,
-                    link: float | None = None) -> RemnantResult:
+                    link: float | None = None, core_fraction: float = 0.5
+                    ) -> RemnantResult:
     """Find the largest gravitationally bound clump (see the module docstring).
 
     Parameters
@@ -209,6 +219,8 @@ def largest_remnant(x, v, m, h=None, G: float = 1.0, rho=None, u=None,
     link : float, optional
         Restrict the remnant to the seed's friends-of-friends clump with this
         linking length in units of h (needs ``h``); default: no restriction.
+    core_fraction : float
+        Mass fraction of the remnant (innermost) whose rotation gives ``omega``.
 
     Returns
     -------
@@ -263,9 +275,15 @@ def largest_remnant(x, v, m, h=None, G: float = 1.0, rho=None, u=None,
         mb = m[bound]
         com = np.average(x[bound], axis=0, weights=mb)
         vc = np.average(v[bound], axis=0, weights=mb)
-        L, omega, period = _spin(x[bound], v[bound], mb, com, vc)
+        L, omega_rigid, _ = _spin(x[bound], v[bound], mb, com, vc)
+        xb, vb = x[bound], v[bound]
+        r = np.linalg.norm(xb - com, axis=1)
+        order = np.argsort(r)
+        k = int(np.searchsorted(np.cumsum(mb[order]), core_fraction * mb.sum())) + 1
+        core = order[:max(k, min(4, order.size))]
+        _, omega, period = _spin(xb[core], vb[core], mb[core], com, vc)
     else:
-        com = vc = L = omega = np.zeros(3)
+        com = vc = L = omega = omega_rigid = np.zeros(3)
         period = float("inf")
     vcm = np.average(v, axis=0, weights=m)
     w = v - vcm
@@ -276,4 +294,4 @@ def largest_remnant(x, v, m, h=None, G: float = 1.0, rho=None, u=None,
     return RemnantResult(mass=mass, bound=bound, com=com, v_com=vc, ejected_mass=mej,
                          ejected=ejected, debris_mass=float(m.sum()) - mass - mej,
                          spin=L, omega=omega, period=period, iterations=it,
-                         converged=converged)
+                         converged=converged, omega_rigid=omega_rigid)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import secrets
 from pathlib import Path
@@ -116,16 +117,19 @@ def to_builtin(obj: Any) -> Any:
 
     Dicts, lists and tuples are walked; numpy arrays become nested lists,
     numpy scalars their Python equivalents, ``pathlib.Path`` a string. Dict
-    keys that are numpy scalars become Python scalars.
+    keys that are numpy scalars become Python scalars. Non-finite floats
+    (NaN, inf) become ``None`` so that the output is strict JSON.
     """
     if isinstance(obj, dict):
         return {to_builtin(k): to_builtin(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [to_builtin(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return obj.tolist()
+        return to_builtin(obj.tolist())
     if isinstance(obj, np.generic):
-        return obj.item()
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None  # strict JSON has no NaN or Infinity: null means "not defined"
     if isinstance(obj, os.PathLike):
         return os.fspath(obj)
     return obj
