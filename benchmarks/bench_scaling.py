@@ -181,7 +181,7 @@ def main(argv=None):
                 stopped[name] = f"skipped (predicted {guess:.0f} s)"
                 row[name] = stopped[name]
                 continue
-            repeats = 3 if guess < 2 else (2 if guess < 10 else 1)
+            repeats = 3 if guess < 20 else 1
             sim = make_sim(particles, None if cls is None else cls(), engine)
             t, pairs = time_steps(sim, spacing, repeats)
             if row["pairs"] is None:

@@ -54,9 +54,22 @@ def run_scenario(name, overrides=None, out=None, progress=True, figures=True, st
             rep.write_json(out_dir / "report.json")
         raise
     report.write_json(out_dir / "report.json")
+    scenario.analyse(recorder, params, out_dir)
     if figures:
         scenario.figures(recorder, params, out_dir)
     return report, out_dir
+
+
+def _log_to_stderr():
+    """Show sphkit's INFO messages (e.g. a planet being relaxed) on stderr."""
+    import logging
+
+    log = logging.getLogger("sphkit")
+    if not log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
 
 
 def main(argv=None) -> int:
@@ -76,6 +89,7 @@ def main(argv=None) -> int:
     rn.add_argument("--no-progress", action="store_true", help="no progress bar")
     rn.add_argument("--no-figures", action="store_true", help="skip the figures")
     args = ap.parse_args(argv)
+    _log_to_stderr()
     try:
         if args.cmd == "list":
             from .scenarios import registry

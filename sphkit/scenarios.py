@@ -127,6 +127,11 @@ class Scenario(abc.ABC):
         t1 = self.t_end(params)
         return [t1 * (k + 1) / n for k in range(n - 1)] + [t1]
 
+    def analyse(self, recorder, params: dict, directory) -> list:
+        """Post-run analysis from a :class:`~sphkit.observers.Recorder` (written files
+        returned). Runs also with ``--no-figures``. Default: none."""
+        return []
+
     def figures(self, recorder, params: dict, directory) -> list:
         """Write the scenario's figures from a :class:`~sphkit.observers.Recorder`;
         return their paths. Default: none."""

@@ -116,7 +116,7 @@ def test_one_dimensional_positions_are_a_column():
 def test_simulation_rejects_mismatched_components():
     with pytest.raises(ParameterError, match=r"kernel is 2D but the particles are 3D"):
         Simulation(particles=Particles(**_arrays()), kernel=CubicSpline(dim=2), eos=IdealGas())
-    with pytest.raises(ParameterError, match=r"Simulation.eos = .*expected a EquationOfState"):
+    with pytest.raises(ParameterError, match=r"Simulation.eos = .*expected an instance of EquationOfState"):
         Simulation(particles=Particles(**_arrays()), kernel=CubicSpline(dim=3), eos="gas")
     with pytest.raises(ParameterError, match=r"t_end = 0\.0; expected a finite time > t"):
         _sim().run(0.0)

@@ -62,7 +62,8 @@ class PlanetSpec:
         Particles, >= 8.
     omega : float
         Spin about +z in units of ``sqrt(GM/R^3)`` (Jupiter: 0.289); the
-        planet relaxes in the rotating frame.
+        planet relaxes in the rotating frame. Rounded to 10 significant
+        digits, so that a spin given in SI finds the code-unit entry.
     lattice : {"hcp", "cubic"}
     seed : int
         Random rotation of the lattice.
@@ -79,7 +80,7 @@ class PlanetSpec:
     """
 
     n: int = attrs.field(default=600, validator=_nonneg_int(8))
-    omega: float = attrs.field(default=0.0, converter=float)
+    omega: float = attrs.field(default=0.0, converter=lambda w: float(f"{float(w):.10g}"))
     lattice: str = "hcp"
     seed: int = attrs.field(default=0, validator=_nonneg_int(0))
     eta: float = attrs.field(default=1.2, converter=float, validator=_positive)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sphkit.plotting import _plt, save_figure
+from sphkit.plotting import save_figure
 
 __all__ = ["snapshot_figure", "conserved_figure", "profile_figure", "write_analysis",
            "conserved_series", "remnant_series"]
@@ -25,6 +25,13 @@ __all__ = ["snapshot_figure", "conserved_figure", "profile_figure", "write_analy
 REMNANT_EVERY_FRAME_BELOW = 5000
 #: friends-of-friends linking length (units of h) of the remnant's clump
 REMNANT_LINK = 2.0
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    return plt
 
 
 def _pick(n_frames, k):
@@ -140,12 +147,14 @@ def remnant_series(recorder, G: float = 1.0, every_frame: bool | None = None,
 
 
 def conserved_figure(recorder, directory, G: float = 1.0, remnant: bool = False,
-                     name: str = "conserved.png", series=None, remnants=None) -> Path:
-    """Energies, the drift of E_tot, |P| and L against time (and the remnant's mass)."""
+                     name: str = "conserved.png", series=None, remnants=None,
+                     cores=None) -> Path:
+    """Energies; the relative drifts of E_tot, L and P (log scale); and either the
+    remnant's, ejecta's and debris' mass fractions (with the number of dense
+    cores, ``cores``, if given) or the angular momentum against time."""
     plt = _plt()
     s = series if series is not None else conserved_series(recorder, directory, G)
-    ncol = 4 if remnant else 3
-    fig, axes = plt.subplots(1, ncol, figsize=(4.2 * ncol, 3.6), constrained_layout=True)
+    fig, axes = plt.subplots(1, 3, figsize=(13.5, 3.8), constrained_layout=True)
     t = s["t"]
     ax = axes[0]
     for k, style in (("E_kin", "-"), ("E_th", "--"), ("E_pot", ":"), ("E_tot", "-")):
@@ -154,31 +163,43 @@ def conserved_figure(recorder, directory, G: float = 1.0, remnant: bool = False,
     ax.set_ylabel("energy")
     ax.legend(fontsize=8)
     ax = axes[1]
-    e0 = s["E_tot"][0]
-    scale = max(abs(e0), 1e-300)
-    ax.plot(t, (s["E_tot"] - e0) / scale, "-", label=r"$(E - E_0)/|E_0|$")
-    mscale = np.abs(s["L"][0]).max() or 1.0
-    L = s["L"]
-    ax.plot(t, np.linalg.norm(L - L[0], axis=1) / mscale, "--", label=r"$|L - L_0|/|L_0|$")
+    tiny = 1e-17
+    e0, L, P = s["E_tot"][0], s["L"], s["P"]
+    mscale = float(np.sum(recorder.frames[0]["m"]
+                          * np.linalg.norm(recorder.frames[0]["v"], axis=1))) or 1.0
+    lscale = float(np.linalg.norm(L[0])) or 1.0
+    later = slice(1, None)  # the drift is zero at t0
+    ax.semilogy(t[later], np.maximum(np.abs(s["E_tot"] - e0) / max(abs(e0), 1e-300),
+                                     tiny)[later], "o-", ms=3, label=r"$|E - E_0|/|E_0|$")
+    ax.semilogy(t[later], np.maximum(np.linalg.norm(L - L[0], axis=1) / lscale,
+                                     tiny)[later], "s--", ms=3, label=r"$|L - L_0|/|L_0|$")
+    ax.semilogy(t[later], np.maximum(np.linalg.norm(P - P[0], axis=1) / mscale,
+                                     tiny)[later], "^:", ms=3,
+                label=r"$|P - P_0|/\sum m|v|_0$")
     ax.set_xlabel("t")
     ax.set_ylabel("relative drift")
     ax.legend(fontsize=8)
     ax = axes[2]
-    ax.plot(t, np.linalg.norm(s["P"], axis=1), "-", label="|P| (total momentum)")
-    ax.plot(t, L[:, 2], "--", label=r"$L_z$")
-    ax.set_xlabel("t")
-    ax.legend(fontsize=8)
     if remnant:
         rem = remnants if remnants is not None else remnant_series(recorder, G)
-        ax = axes[3]
         mt = float(recorder.frames[0]["m"].sum())
-        ax.plot([r[0] for r in rem], [r[1].mass / mt for r in rem], "o-", label="bound remnant")
-        ax.plot([r[0] for r in rem], [r[1].ejected_mass / mt for r in rem], "s--",
-                label="ejected")
+        tr = [r[0] for r in rem]
+        ax.plot(tr, [r[1].mass / mt for r in rem], "o-", label="bound remnant")
+        ax.plot(tr, [r[1].ejected_mass / mt for r in rem], "s--", label="ejected")
+        ax.plot(tr, [r[1].debris_mass / mt for r in rem], "^:", label="bound debris")
         ax.set_ylim(-0.02, 1.02)
-        ax.set_xlabel("t")
         ax.set_ylabel("fraction of the total mass")
-        ax.legend(fontsize=8)
+        if cores is not None:
+            ax2 = ax.twinx()
+            ax2.step(tr, cores, "k-", where="mid", lw=0.8, alpha=0.6)
+            ax2.set_ylabel("dense cores (black)")
+            ax2.set_ylim(0, max(cores + [2]) + 0.5)
+    else:
+        for k, lab in ((0, "$L_x$"), (1, "$L_y$"), (2, "$L_z$")):
+            ax.plot(t, L[:, k], label=lab)
+        ax.set_ylabel("angular momentum")
+    ax.set_xlabel("t")
+    ax.legend(fontsize=8, loc="center right")
     return save_figure(fig, Path(directory) / name)
 
 
@@ -209,9 +230,16 @@ def write_analysis(recorder, directory, G: float = 1.0, setup: dict | None = Non
 
     rem = remnants if remnants is not None else remnant_series(recorder, G)
     mt = float(recorder.frames[0]["m"].sum()) if recorder.frames else 0.0
+    from sphkit.analysis.remnant import dense_cores
+
+    times = list(recorder.times)
     rows = []
     for t, r in rem:
         row = {"t": t, **r.summary(mt)}
+        fr = recorder.frames[times.index(t)]
+        cores = dense_cores(fr["x"], fr["m"], fr["h"], fr["rho"])
+        row["n_cores"] = len(cores)
+        row["n_cores_in_remnant"] = sum(int((c & r.bound).any()) for c in cores)
         if body is not None and len(body) == r.bound.size:
             m = recorder.frames[0]["m"]
             row["remnant_from_planet2"] = float(m[r.bound & (body == 1)].sum()

@@ -170,13 +170,18 @@ class PlanetScenario(_PlanetBase):
             sim.reference = reference
         return sim
 
+    def analyse(self, recorder, params, directory):
+        """analysis.json: conserved quantities and remnant at every output."""
+        from .figures import write_analysis
+
+        return [write_analysis(recorder, directory, G=self._G(params),
+                               setup=getattr(self, "setup", {}))]
+
     def figures(self, recorder, params, directory):
-        from .figures import conserved_figure, profile_figure, snapshot_figure, write_analysis
+        from .figures import conserved_figure, profile_figure, snapshot_figure
 
         paths = [snapshot_figure(recorder, directory, title="isolated planet"),
-                 conserved_figure(recorder, directory, G=self._G(params)),
-                 write_analysis(recorder, directory, G=self._G(params),
-                                setup=getattr(self, "setup", {}))]
+                 conserved_figure(recorder, directory, G=self._G(params))]
         if not params["table"]:
             paths.append(profile_figure(recorder, directory, params["mass"], params["radius"]))
         return paths
@@ -247,15 +252,31 @@ class PlanetCollision(_PlanetBase):
                                 "periapsis": app.periapsis}}
         return self.simulation(params, parts, self.name)
 
-    def figures(self, recorder, params, directory):
-        from .figures import conserved_figure, snapshot_figure, write_analysis
+    def analyse(self, recorder, params, directory):
+        """analysis.json: the remnant, ejecta and spin at every output time."""
+        import json
+
+        from .figures import remnant_series, write_analysis
 
         G = self._G(params)
-        body = getattr(self, "body", None)
+        rem = remnant_series(recorder, G)
+        ana = write_analysis(recorder, directory, G=G, setup=getattr(self, "setup", {}),
+                             body=getattr(self, "body", None), remnants=rem)
+        rows = json.loads(ana.read_text())["remnant"]
+        cores = [r["n_cores_in_remnant"] for r in rows] if len(rows) == len(rem) else None
+        self._analysis = (recorder, rem, cores)
+        return [ana]
+
+    def figures(self, recorder, params, directory):
+        """snapshots.png and conserved.png (with the remnant mass from :meth:`analyse`)."""
+        from .figures import conserved_figure, snapshot_figure
+
+        if getattr(self, "_analysis", (None,))[0] is not recorder:
+            self.analyse(recorder, params, directory)
+        _, rem, cores = self._analysis
         return [snapshot_figure(recorder, directory, title="planet collision"),
-                conserved_figure(recorder, directory, G=G, remnant=True),
-                write_analysis(recorder, directory, G=G, setup=getattr(self, "setup", {}),
-                               body=body)]
+                conserved_figure(recorder, directory, G=self._G(params), remnant=True,
+                                 remnants=rem, cores=cores)]
 
 
 def _outer_radius(p):

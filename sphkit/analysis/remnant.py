@@ -27,6 +27,10 @@ connected to it through pairs closer than ``link`` times either one's h
 (friends of friends; ``link = 2`` joins SPH neighbours). A detached
 companion then counts as bound debris, not as part of the remnant.
 
+:func:`dense_cores` counts the dense cores (friends-of-friends groups of the
+particles above 0.3 of the peak density): one core inside the remnant
+means the bodies have merged; two mean a contact or bound binary.
+
 The **ejected** mass is that of particles outside the remnant that are also
 unbound from the whole system: :math:`\tfrac12|\mathbf v_i - \mathbf v_{cm}|^2
 + \Phi^{all}_i > 0`, with the system's centre-of-mass velocity and the
@@ -54,7 +58,7 @@ import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["RemnantResult", "largest_remnant", "potential_from", "clump_of"]
+__all__ = ["RemnantResult", "largest_remnant", "potential_from", "clump_of", "dense_cores"]
 
 
 @attrs.define
@@ -187,6 +191,36 @@ def clump_of(x, h, start: int, link: float = 2.0) -> np.ndarray:
     return labels == labels[start]
 
 
+def dense_cores(x, m, h, rho, rho_frac: float = 0.3, link: float = 2.0,
+                min_mass_frac: float = 0.05) -> list:
+    """Masks of the dense cores: friends-of-friends groups (``link`` h) of the
+    particles denser than ``rho_frac`` times the densest, that hold at least
+    ``min_mass_frac`` of the total mass; largest first. Two cores inside one
+    bound remnant mean the bodies have not merged yet."""
+    rho = np.asarray(rho, dtype=float)
+    m = np.asarray(m, dtype=float)
+    dense = np.flatnonzero(rho > rho_frac * rho.max())
+    if dense.size == 0:
+        return []
+    from scipy.sparse.csgraph import connected_components
+    from scipy.sparse import coo_matrix
+    from scipy.spatial import cKDTree
+
+    xd = np.asarray(x, dtype=float)[dense]
+    lists = cKDTree(xd).query_ball_point(xd, r=link * np.asarray(h, dtype=float)[dense])
+    i = np.repeat(np.arange(dense.size), [len(a) for a in lists])
+    j = np.concatenate([np.asarray(a, dtype=np.int64) for a in lists])
+    _, labels = connected_components(coo_matrix((np.ones(i.size, np.int8), (i, j)),
+                                                shape=(dense.size,) * 2), directed=False)
+    out = []
+    for lab in np.unique(labels):
+        mask = np.zeros(m.size, dtype=bool)
+        mask[dense[labels == lab]] = True
+        if m[mask].sum() >= min_mass_frac * m.sum():
+            out.append(mask)
+    return sorted(out, key=lambda k: -m[k].sum())
+
+
 def largest_remnant(x, v, m, h=None, G: float = 1.0, rho=None, u=None,
                     seed: str = "potential", include_thermal: bool = False,
                     max_iter: int = 100, k_seed: int | None = None,
@@ -292,6 +326,6 @@ def largest_remnant(x, v, m, h=None, G: float = 1.0, rho=None, u=None,
     mass = float(m[bound].sum())
     mej = float(m[ejected].sum())
     return RemnantResult(mass=mass, bound=bound, com=com, v_com=vc, ejected_mass=mej,
-                         ejected=ejected, debris_mass=float(m.sum()) - mass - mej,
+                         ejected=ejected, debris_mass=max(0.0, float(m.sum()) - mass - mej),
                          spin=L, omega=omega, period=period, iterations=it,
                          converged=converged, omega_rigid=omega_rigid)
