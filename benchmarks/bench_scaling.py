@@ -37,9 +37,28 @@ cache load) falls in the untimed cold solve.
 A series stops after the first N whose step took longer than ``--limit``
 seconds (default 60), and a size is skipped without running when the
 series' own growth (the last two sizes, or N^2 for the direct sum with
-one point) predicts more than ``--skip-factor`` (default 3) times the
+one point) predicts more than ``--skip-factor`` (default 2) times the
 limit; the table says which. The last row is the least-squares slope of
 log t against log N of each series.
+
+Measured on the 2-core development VM (shared with other jobs, load ~2;
+repeated runs scatter by up to +-50 % at N = 1e5), numba engine, best of 3
+(1 for the 380 s point, which ran under the earlier skip factor of 3):
+
+| N | pairs | hydro [s/step] | hydro+direct [s/step] | hydro+tree [s/step] |
+|---:|---:|---:|---:|---:|
+| 968 | 27100 | 0.0186 | 0.0426 | 0.061 |
+| 3016 | 87520 | 0.068 | 0.235 | 0.0883 |
+| 9952 | 296614 | 0.249 | 1.91 | 0.415 |
+| 29992 | 906741 | 0.867 | 16.4 | 1.65 |
+| 100024 | 3055579 | 3.94 | 380 | 5.05 |
+| exponent p (t ~ N^p) | | 1.15 | 1.94 | 1.02 |
+
+TreeGravity first call 0.55 s (numba cache warm). At N = 1e5 about 60 %
+of the hydro step is the neighbour search (``find_pairs``, 3.0-3.5 s in a
+separate timing against 0.45 s at N = 3e4: with h varying by more than
+1.5x it goes through per-particle Python lists from ``query_ball_point``),
+the rest the h iteration and ``hydro_forces`` (1.2-1.6 s).
 """
 from __future__ import annotations
 
@@ -123,7 +142,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="N = 1e3, 3e3, 1e4")
     ap.add_argument("--limit", type=float, default=60.0,
                     help="stop a series after a step longer than this [s]")
-    ap.add_argument("--skip-factor", type=float, default=3.0,
+    ap.add_argument("--skip-factor", type=float, default=2.0,
                     help="skip a size predicted to take more than this times --limit")
     ap.add_argument("--series", nargs="+", choices=("hydro", "direct", "tree"),
                     default=["hydro", "direct", "tree"], help="which series to run")

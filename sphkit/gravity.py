@@ -439,3 +439,48 @@ def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 
         return DirectGravity(G=G)
     from .treegrav import TreeGravity
     return TreeGravity(G=G, theta=theta)
+
+
+def softening_gradh(kernel, pairs, m, h, rho, omega, G):
+    r"""Acceleration from the variation of the softening length with h (grad-h terms).
+
+    When the softening follows an adaptive h, the potential energy changes
+    as h does; energy is conserved only with the correction of Price &
+    Monaghan (2007, eq. 28):
+
+    .. math::
+        \mathbf a_i = -\frac{G}{2}\sum_j m_j\Big[\frac{\zeta_i}{\Omega_i}\nabla_i W_{ij}(h_i)
+                     + \frac{\zeta_j}{\Omega_j}\nabla_i W_{ij}(h_j)\Big],\qquad
+        \zeta_i = \frac{\partial h_i}{\partial\rho_i}\sum_j m_j
+                  \frac{\partial\phi(r_{ij}, h_i)}{\partial h_i}
+
+    with :math:`\partial h/\partial\rho = -h/(d\rho)` and
+    :math:`\partial\phi/\partial h = -(\phi + r\,d\phi/dr)/h` (zero beyond 2h,
+    so the sums run over the SPH neighbour pairs). The self term is left out,
+    matching the potential energy of :class:`DirectGravity`. Pairwise
+    antisymmetric, like the hydrodynamic forces.
+
+    Parameters
+    ----------
+    kernel : Kernel
+        The SPH kernel (its gradient carries the density's response to motion).
+    pairs : Pairs
+        The neighbour pairs of the density solve (i < j).
+    m, h, rho, omega : (N,) arrays
+    G : float
+    """
+    i, j, r = pairs.i, pairs.j, pairs.r
+    n = m.size
+    d = kernel.dim
+    dphi_i = -(softened_potential(r, h[i]) + r * softened_force(r, h[i])) / h[i]
+    dphi_j = -(softened_potential(r, h[j]) + r * softened_force(r, h[j])) / h[j]
+    s = np.bincount(i, m[j] * dphi_i, n) + np.bincount(j, m[i] * dphi_j, n)
+    zeta = -h / (d * rho) * s
+    A = zeta / omega
+    rsafe = np.where(r > 0, r, 1.0)
+    F = 0.5 * G * (A[i] * kernel.dw_dr(r, h[i]) + A[j] * kernel.dw_dr(r, h[j]))
+    fe = (F / rsafe)[:, None] * pairs.dx
+    a = np.empty((n, pairs.dx.shape[1]))
+    for k in range(a.shape[1]):
+        a[:, k] = (np.bincount(i, -m[j] * fe[:, k], n) + np.bincount(j, m[i] * fe[:, k], n))
+    return a

@@ -82,6 +82,9 @@ class Simulation:
         Named constraints (CFL and force criterion by default).
     smoothing : SmoothingLength
         Default: :class:`~sphkit.smoothing.ConstantH`.
+    gravity_gradh : bool
+        With gravity and an adaptive h, add the softening's grad-h terms
+        (Price & Monaghan 2007) so that energy is conserved; default True.
     forces : sequence of Force
         Extra body forces (:mod:`sphkit.forces`), e.g. velocity damping for
         relaxation. Default none.
@@ -106,6 +109,7 @@ class Simulation:
                                            validator=_check_type(TimestepPolicy))
     smoothing: SmoothingLength = attrs.field(factory=ConstantH,
                                              validator=_check_type(SmoothingLength))
+    gravity_gradh: bool = True
     forces: tuple = attrs.field(default=(), converter=tuple)
     box: Box | None = None
     reference: Callable | None = None
@@ -207,6 +211,10 @@ class Simulation:
         if self.gravity is not None:
             ag, phi = self.gravity.accelerations(x, p.m, h)
             a += ag
+            if dens.omega is not None and self.gravity_gradh:
+                from .gravity import softening_gradh
+                a += softening_gradh(self.kernel, dens.pairs, p.m, h, rho, dens.omega,
+                                     self.gravity.G)
         for force in self.forces:
             a += force.acceleration(self, x, v, t)
         if not self.evolves_u:
