@@ -69,6 +69,22 @@ def _f_df(code, q):
             0.5 * (-56.0 / 3.0 * s * (1 + 5 * s) * (1 - s)**5))
 
 
+def _sums(code, sigma, support, d, offsets, nbr, r, m, i, hh):
+    """rho_i and d rho_i / d h_i at smoothing length ``hh`` (self term included)."""
+    norm = sigma / hh**d
+    f0, _ = _f_df(code, 0.0)
+    rho = m[i] * norm * f0
+    drho = -m[i] * norm / hh * (d * f0)
+    for k in range(offsets[i], offsets[i + 1]):
+        q = r[k] / hh
+        if q < support:
+            fq, dfq = _f_df(code, q)
+            mj = m[nbr[k]]
+            rho += mj * norm * fq
+            drho -= mj * norm / hh * (d * fq + q * dfq)
+    return rho, drho
+
+
 def _solve(code, sigma, support, d, offsets, nbr, r, m, h0, h_search, eta, tol, max_iter,
            h_min, h_max, h_out, rho_out, drho_out, active_out, overflow_out):
     n = m.size
@@ -79,17 +95,7 @@ def _solve(code, sigma, support, d, offsets, nbr, r, m, h0, h_search, eta, tol, 
         rho = 0.0
         drho = 0.0
         for _ in range(max_iter):
-            f0, df0 = _f_df(code, 0.0)
-            norm = sigma / hh**d
-            rho = m[i] * norm * f0
-            drho = -m[i] * norm / hh * (d * f0)
-            for k in range(offsets[i], offsets[i + 1]):
-                q = r[k] / hh
-                if q < support:
-                    fq, dfq = _f_df(code, q)
-                    mj = m[nbr[k]]
-                    rho += mj * norm * fq
-                    drho -= mj * norm / hh * (d * fq + q * dfq)
+            rho, drho = _sums(code, sigma, support, d, offsets, nbr, r, m, i, hh)
             rho_h = m[i] * (eta / hh)**d
             f = rho - rho_h
             df = drho + d * rho_h / hh
@@ -114,16 +120,7 @@ def _solve(code, sigma, support, d, offsets, nbr, r, m, h0, h_search, eta, tol, 
                 break
         else:
             # not converged: sums at the final h, as the numpy path does
-            norm = sigma / hh**d
-            f0, df0 = _f_df(code, 0.0)
-            rho = m[i] * norm * f0
-            drho = -m[i] * norm / hh * (d * f0)
-            for k in range(offsets[i], offsets[i + 1]):
-                q = r[k] / hh
-                if q < support:
-                    fq, dfq = _f_df(code, q)
-                    rho += m[nbr[k]] * norm * fq
-                    drho -= m[nbr[k]] * norm / hh * (d * fq + q * dfq)
+            rho, drho = _sums(code, sigma, support, d, offsets, nbr, r, m, i, hh)
         h_out[i] = hh
         rho_out[i] = rho
         drho_out[i] = drho
@@ -131,12 +128,14 @@ def _solve(code, sigma, support, d, offsets, nbr, r, m, h0, h_search, eta, tol, 
 
 
 def _compiled():
-    global _SOLVER, _f_df
+    global _SOLVER, _f_df, _sums
     if _SOLVER is None:
         import numba
 
-        # _solve looks _f_df up in this module's globals when it compiles
+        # _solve and _sums look their helpers up in this module's globals
+        # when they compile
         _f_df = numba.njit(cache=True)(_f_df)
+        _sums = numba.njit(cache=True)(_sums)
         _SOLVER = numba.njit(cache=True)(_solve)
     return _SOLVER
 

@@ -79,6 +79,20 @@ def _arr(a):
     return np.asarray(a, dtype=float)
 
 
+def _check_derivative(lab, what, analytic, fd, q, h, tol):
+    """Relative error of an analytic derivative against central differences
+    (relative to its largest magnitude); raise AssertionError above ``tol``.
+    Returns the errors and that magnitude."""
+    scale = max(float(np.max(np.abs(analytic))), float(np.max(np.abs(fd))), 1e-300)
+    err = np.abs(analytic - fd) / scale
+    worst = int(np.argmax(err))
+    assert err[worst] <= tol, (
+        f"{lab}: {what} = {analytic[worst]:.10g} at q = {q[worst]:.6g} (h = {h}) but the "
+        f"central difference gives {fd[worst]:.10g}: error {err[worst]:.2e} of "
+        f"max |{what}| = {scale:.6g}; expected <= {tol:g}")
+    return err, scale
+
+
 def check_kernel(kernel, dims=(1, 2, 3), tol_norm: float = 1e-6,
                  grad_tol: float = GRADIENT_TOL) -> dict:
     r"""Check a kernel class (or instance) against the kernel contract.
@@ -174,23 +188,9 @@ def check_kernel(kernel, dims=(1, 2, 3), tol_norm: float = 1e-6,
         wq = _arr(k.w(r, h))
         eps = 1e-4 * h
         fd_r = (_arr(k.w(r + eps, h)) - _arr(k.w(r - eps, h))) / (2 * eps)
-        an_r = _arr(k.dw_dr(r, h))
-        scale = max(float(np.max(np.abs(an_r))), float(np.max(np.abs(fd_r))), 1e-300)
-        err_r = np.abs(an_r - fd_r) / scale
-        worst = int(np.argmax(err_r))
-        assert err_r[worst] <= grad_tol, (
-            f"{lab}: dW/dr = {an_r[worst]:.10g} at q = {q[worst]:.6g} (h = {h}) but the "
-            f"central difference gives {fd_r[worst]:.10g}: error {err_r[worst]:.2e} of "
-            f"max |dW/dr| = {scale:.6g}; expected <= {grad_tol:g}")
+        err_r, scale = _check_derivative(lab, "dW/dr", _arr(k.dw_dr(r, h)), fd_r, q, h, grad_tol)
         fd_h = (_arr(k.w(r, h + eps)) - _arr(k.w(r, h - eps))) / (2 * eps)
-        an_h = _arr(k.dw_dh(r, h))
-        scale_h = max(float(np.max(np.abs(an_h))), float(np.max(np.abs(fd_h))), 1e-300)
-        err_h = np.abs(an_h - fd_h) / scale_h
-        worst = int(np.argmax(err_h))
-        assert err_h[worst] <= grad_tol, (
-            f"{lab}: dW/dh = {an_h[worst]:.10g} at q = {q[worst]:.6g} (h = {h}) but the "
-            f"central difference gives {fd_h[worst]:.10g}: error {err_h[worst]:.2e} of "
-            f"max |dW/dh| = {scale_h:.6g}; expected <= {grad_tol:g}")
+        err_h, scale_h = _check_derivative(lab, "dW/dh", _arr(k.dw_dh(r, h)), fd_h, q, h, grad_tol)
 
         # -- non-negative inside, zero at and beyond the support ------------
         wmax = float(np.max(np.abs(wq)))

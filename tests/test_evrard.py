@@ -22,25 +22,24 @@ quantity                  N = 968 (CI)      N = 3016 (slow)   published
 ========================  ================  ================  ===============
 E_pot(0)                  -0.6540 (-1.9 %)  -0.6607 (-0.9 %)  -2/3 continuum
 E_th(0)                   0.05 (to 1e-17)   0.05 exact        0.05
-max E_kin, at t           0.227, 0.85       0.294, 0.85
-max E_th, at t            1.208, 1.25       1.318, 1.15       ~1.1-1.2 [*]
-max |E_tot - E0|/|E0|     4.09 %            2.14 %            conserved
-report.energy_drift       3.51e-2           1.84e-2
-steps (t = 0 -> 1.4)      151               275
-wall                      32 s              380 s
+max E_kin, at t           0.236, 0.85       see the slow test
+max E_th, at t            1.248, 1.2        see the slow test ~1.1-1.2 [*]
+max |E_tot - E0|/|E0|     0.076 %           see the slow test conserved
+report.energy_drift       6.5e-4
+steps (t = 0 -> 1.4)      157
+wall                      15 s              ~400 s
 ========================  ================  ================  ===============
 
 [*] the figure usually quoted for high-resolution runs; not re-derived here.
 At higher N the thermal peak comes earlier and higher.
 
-The energy error is *not* from the time integration: halving the Courant
-number (CFL 0.15, 264 instead of 155 steps, on an earlier 1021-particle
-variant of this set-up) left report.energy_drift at 3.4e-2. It grows
-steadily through the collapse and halves when N triples (about as h^2),
-the known cost of a softening that follows h without the gravitational
-grad-h ("zeta") terms of Price & Monaghan (2007), which sphkit does not
-implement: with a fixed softening of 0.05 the same N = 968 run conserves
-energy to 0.080 % (``test_energy_error_is_from_adaptive_softening``, slow).
+Energy is conserved this well because the softening's grad-h ("zeta")
+terms of Price & Monaghan (2007) are in the force
+(:func:`sphkit.gravity.softening_gradh`). Without them
+(``Simulation(gravity_gradh=False)``) the same N = 968 run loses 4.09 % of
+its energy through the collapse, an error that halves when N triples; with
+a fixed softening of 0.05 instead of h it conserves 0.080 %
+(``test_energy_error_without_softening_gradh``, slow).
 """
 from __future__ import annotations
 
@@ -74,11 +73,12 @@ def evrard_particles(n_target: int, eta: float = 1.2) -> Particles:
                      h=eta * (m / rho) ** (1.0 / 3.0))
 
 
-def evrard_sim(n_target: int, gravity=None) -> Simulation:
+def evrard_sim(n_target: int, gravity=None, gravity_gradh: bool = True) -> Simulation:
     return Simulation(particles=evrard_particles(n_target), kernel=CubicSpline(3),
                       eos=IdealGas(5.0 / 3.0), viscosity=MonaghanViscosity(),
                       gravity=DirectGravity() if gravity is None else gravity,
-                      smoothing=AdaptiveH(), integrator=Leapfrog(), name="evrard")
+                      smoothing=AdaptiveH(), integrator=Leapfrog(), name="evrard",
+                      gravity_gradh=gravity_gradh)
 
 
 def _history(report):
@@ -160,15 +160,15 @@ def _check_collapse(s, dE_bound, eth_min):
 def test_evrard_collapse_ci():
     """N = 968 to t = 1.4, through maximum compression (about 30 s).
 
-    Measured (module docstring): |dE|/|E0| = 4.09 %, max E_th = 1.208 at
-    t = 1.25, max E_kin = 0.227 at t = 0.85. Bounds: 5 %, 1.1.
+    Measured (module docstring): |dE|/|E0| = 0.076 %, max E_th = 1.248 at
+    t = 1.2, max E_kin = 0.236 at t = 0.85. Bounds: 0.2 %, 1.1.
     """
     sim = evrard_sim(1000)
     rep = sim.run(T_END, output_times=OUTPUTS)
     s = _summary(rep)
     assert rep.status == "ok"
     assert rep.momentum_drift < 1e-12
-    _check_collapse(s, dE_bound=0.05, eth_min=1.1)
+    _check_collapse(s, dE_bound=2e-3, eth_min=1.1)
 
 
 @pytest.mark.slow
@@ -196,12 +196,14 @@ class _FixedSoftening(DirectGravity):
 
 
 @pytest.mark.slow
-def test_energy_error_is_from_adaptive_softening():
-    """The N = 968 run with a fixed softening 0.05 instead of h: measured
-    |dE|/|E0| = 0.080 % against 4.09 % with the softening following h (about
-    60 s for both), which puts the error in the missing gravitational grad-h
-    terms. Asserted: fixed < 0.1 x adaptive.
+def test_energy_error_without_softening_gradh():
+    """The N = 968 run without the softening's grad-h terms loses 4.09 % of its
+    energy; with a fixed softening 0.05 it keeps it to 0.080 %. The terms
+    (default) bring the adaptive softening to 0.076 %. Asserted: the run
+    without the terms is at least 10 x worse than both others.
     """
     fixed = _summary(evrard_sim(1000, gravity=_FixedSoftening()).run(T_END, output_times=OUTPUTS))
-    adaptive = _summary(evrard_sim(1000).run(T_END, output_times=OUTPUTS))
-    assert fixed["dE_max"] < 0.1 * adaptive["dE_max"]
+    without = _summary(evrard_sim(1000, gravity_gradh=False).run(T_END, output_times=OUTPUTS))
+    with_terms = _summary(evrard_sim(1000).run(T_END, output_times=OUTPUTS))
+    assert without["dE_max"] > 10 * fixed["dE_max"]
+    assert without["dE_max"] > 10 * with_terms["dE_max"]
