@@ -103,6 +103,16 @@ class Gravity(abc.ABC):
                       ) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(a, phi)``: acceleration (N, 3) and potential (N,)."""
 
+    def gradh_correction(self, kernel, pairs, m, h, rho, omega):
+        """Force term from the softening's dependence on an adaptive h, or ``None``.
+
+        The default is :func:`softening_gradh`, right for any solver whose
+        softening is the cubic spline of length h (the contract above). A
+        solver with a fixed or another softening must override this (return
+        ``None`` for a softening that does not follow h).
+        """
+        return softening_gradh(kernel, pairs, m, h, rho, omega, self.G)
+
     def potential_energy(self, x, m, h) -> float:
         """Total gravitational potential energy ``0.5 * sum(m * phi)``."""
         _, phi = self.accelerations(x, m, h)

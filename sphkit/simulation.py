@@ -212,9 +212,10 @@ class Simulation:
             ag, phi = self.gravity.accelerations(x, p.m, h)
             a += ag
             if dens.omega is not None and self.gravity_gradh:
-                from .gravity import softening_gradh
-                a += softening_gradh(self.kernel, dens.pairs, p.m, h, rho, dens.omega,
-                                     self.gravity.G)
+                corr = self.gravity.gradh_correction(self.kernel, dens.pairs, p.m, h, rho,
+                                                     dens.omega)
+                if corr is not None:
+                    a += corr
         for force in self.forces:
             a += force.acceleration(self, x, v, t)
         if not self.evolves_u:

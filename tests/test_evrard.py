@@ -22,12 +22,12 @@ quantity                  N = 968 (CI)      N = 3016 (slow)   published
 ========================  ================  ================  ===============
 E_pot(0)                  -0.6540 (-1.9 %)  -0.6607 (-0.9 %)  -2/3 continuum
 E_th(0)                   0.05 (to 1e-17)   0.05 exact        0.05
-max E_kin, at t           0.236, 0.85       see the slow test
-max E_th, at t            1.248, 1.2        see the slow test ~1.1-1.2 [*]
-max |E_tot - E0|/|E0|     0.076 %           see the slow test conserved
+max E_kin, at t           0.236, 0.85       0.299, 0.85
+max E_th, at t            1.248, 1.2        1.340, 1.15       ~1.1-1.2 [*]
+max |E_tot - E0|/|E0|     0.076 %           0.044 %           conserved
 report.energy_drift       6.5e-4
-steps (t = 0 -> 1.4)      157
-wall                      15 s              ~400 s
+steps (t = 0 -> 1.4)      157               281
+wall                      15 s              114 s
 ========================  ================  ================  ===============
 
 [*] the figure usually quoted for high-resolution runs; not re-derived here.
@@ -173,16 +173,16 @@ def test_evrard_collapse_ci():
 
 @pytest.mark.slow
 def test_evrard_collapse_n3000():
-    """N = 3016 to t = 1.4 (slow: 380 s measured).
+    """N = 3016 to t = 1.4 (slow: 114 s measured, 281 steps).
 
-    Measured: |dE|/|E0| = 2.14 %, max E_th = 1.318 at t = 1.15, max E_kin =
-    0.294 at t = 0.85. Bounds: 3 %, 1.2.
+    Measured: |dE|/|E0| = 0.044 %, max E_th = 1.340 at t = 1.15, max E_kin =
+    0.299 at t = 0.85. Bounds: 0.15 %, 1.2.
     """
     sim = evrard_sim(3000)
     rep = sim.run(T_END, output_times=OUTPUTS)
     s = _summary(rep)
     assert rep.status == "ok"
-    _check_collapse(s, dE_bound=0.03, eth_min=1.2)
+    _check_collapse(s, dE_bound=1.5e-3, eth_min=1.2)
 
 
 @attrs.define
@@ -193,6 +193,9 @@ class _FixedSoftening(DirectGravity):
 
     def accelerations(self, x, m, h):
         return super().accelerations(x, m, np.full(len(m), self.eps))
+
+    def gradh_correction(self, kernel, pairs, m, h, rho, omega):
+        return None  # the softening does not follow h
 
 
 @pytest.mark.slow

@@ -31,7 +31,7 @@ __all__ = ["PlanetSpec", "RelaxedPlanet", "build_planet", "planet_cache_dir",
            "relaxed_from_table", "CACHE_STATS", "CACHE_VERSION"]
 
 #: bump when the placement or relaxation changes, so old cache entries are ignored
-CACHE_VERSION = 2
+CACHE_VERSION = 3  # bump whenever the relaxation physics changes (3: softening grad-h terms)
 #: counters of :func:`build_planet` / :func:`relaxed_from_table` in this process
 CACHE_STATS = {"hits": 0, "misses": 0, "writes": 0}
 
