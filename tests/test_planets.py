@@ -280,7 +280,9 @@ def test_short_collision_conserves_momentum_and_energy(spun300):
           f"dP/P {dP:.2e}, dL/L {dL:.2e}, energy drift {rep.energy_drift:.2e}")
     assert dP <= 1e-6
     assert dL <= 1e-6
-    assert rep.energy_drift <= 1e-2
+    # the issue asks for 1e-2; measured 7.3e-5 with the softening grad-h terms
+    # (1.9e-3 without them), so hold it to 1e-3
+    assert rep.energy_drift <= 1e-3
     # the bodies did touch: some heating by shocks
     assert c1["E_th"] > c0["E_th"]
 
