@@ -26,7 +26,7 @@ Series:
 
 * (a) hydro: ``gravity=None``;
 * (b) hydro + ``DirectGravity`` (O(N^2));
-* (c) hydro + ``TreeGravity`` (theta = 0.5, numba). Its first call in this
+* (c) hydro + ``TreeGravity`` (default theta = 0.45, numba). Its first call in this
   process (numba import and kernel compilation, or loading them from the
   on-disk cache) is timed separately and excluded from the series.
 

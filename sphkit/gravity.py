@@ -409,7 +409,7 @@ class DirectGravity(Gravity):
 DIRECT_BELOW = 1000
 
 
-def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 0.5,
+def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 0.45,
                    direct_below: int = DIRECT_BELOW) -> Gravity:
     """Return a gravity solver suited to ``n`` particles.
 

@@ -43,11 +43,12 @@ A leaf that is not accepted is summed directly with exactly the symmetrised
 cubic-spline softening of :class:`sphkit.gravity.DirectGravity` (mean of
 :math:`f(r, h_i)` and :math:`f(r, h_j)`, support 2h, Price & Monaghan
 2007), self-pair excluded from force and potential alike. Tree and direct sum
-therefore differ only by the truncated multipole expansion; at
-``theta = 0.5`` with quadrupoles the per-particle relative force error on a
-10^4-particle n = 1 polytrope is 4e-4 (median), 2e-3 (99th percentile) and
-1.0e-2 at worst, the worst near the centre where the net force vanishes
-(tests/test_gravity.py); 3e-4 at the 99th percentile for theta = 0.3.
+therefore differ only by the truncated multipole expansion. On a
+10^4-particle n = 1 polytrope with quadrupoles (tests/test_gravity.py) the
+worst per-particle relative force error, reached near the centre where the
+net force vanishes, is 6.1e-3 at the default ``theta = 0.45`` (1.26e-3 at
+the 99th percentile) and 1.01e-2 at ``theta = 0.5`` (2.0e-3), for 15 % more
+time than at 0.5; 6e-4 at the 99th percentile for theta = 0.35.
 
 Conservation: multipole forces are not pairwise antisymmetric, so total
 momentum is conserved only to the force error (like every Barnes-Hut code),
@@ -442,8 +443,9 @@ class TreeGravity(Gravity):
     G : float
         Gravitational constant, > 0.
     theta : float
-        Opening angle, 0 < theta <= 1.5. Default 0.5: per-particle relative
-        force error 4e-4 median, 2e-3 at the 99th percentile on a polytrope.
+        Opening angle, 0 < theta <= 1.5. Default 0.45: per-particle relative
+        force error below 1e-2 everywhere on a 10^4-particle polytrope
+        (6.1e-3 at worst, 1.3e-3 at the 99th percentile).
     leaf_size : int
         Largest number of particles in a leaf, >= 1 (default 8).
     quadrupole : bool
@@ -457,7 +459,7 @@ class TreeGravity(Gravity):
     J. J., 2007, MNRAS 374, 1347.
     """
 
-    theta: float = attrs.field(default=0.5, validator=_check_theta)
+    theta: float = attrs.field(default=0.45, validator=_check_theta)
     leaf_size: int = attrs.field(default=8, validator=_positive_int)
     quadrupole: bool = attrs.field(default=True, converter=bool)
 

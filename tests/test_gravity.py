@@ -213,25 +213,26 @@ def planet():
 
 
 def test_tree_vs_direct_polytrope(planet, tree_cls):
-    """Per-particle relative force error |a_tree - a_direct| / |a_direct|, theta = 0.5.
+    """Per-particle relative force error |a_tree - a_direct| / |a_direct| at the
+    default opening angle (theta = 0.45).
 
-    Asserted: the 99th percentile <= 1e-2 (measured 2.0e-3) and the median
-    <= 1e-3 (measured 3.9e-4). The maximum is asserted only <= 2e-2: it is
-    1.0e-2 (just over 1e-2), reached at r ~ 0.05 near the centre, where the
-    net force tends to zero (a ~ r) while the multipole error stays set by
-    the surrounding mass -- a relative error there measures cancellation,
-    not tree quality; relative to the largest |a| it is ~1e-3. The
-    potential must agree to 1e-3 everywhere.
+    Asserted: every particle <= 1e-2 (measured 6.1e-3, at r ~ 0.05 near the
+    centre, where the net force tends to zero while the multipole error
+    stays set by the surrounding mass); the 99th percentile <= 5e-3
+    (measured 1.26e-3). At theta = 0.5 the worst particle was 1.01e-2, which
+    is why the default is 0.45. The potential must agree to 1e-3 everywhere.
     """
     x, m, h, r, a_dir, phi_dir = planet
-    a, phi = tree_cls(theta=0.5).accelerations(x, m, h)
+    tree = tree_cls()
+    assert tree.theta == 0.45
+    a, phi = tree.accelerations(x, m, h)
     err = np.linalg.norm(a - a_dir, axis=1) / np.linalg.norm(a_dir, axis=1)
     p50, p99 = np.percentile(err, [50, 99])
     worst = int(np.argmax(err))
     print(f"median {p50:.2e}, p99 {p99:.2e}, max {err[worst]:.2e} at r = {r[worst]:.3f}")
-    assert p99 <= 1e-2
+    assert p99 <= 5e-3
     assert p50 <= 1e-3
-    assert err.max() <= 2e-2
+    assert err.max() <= 1e-2
     abs_err = np.linalg.norm(a - a_dir, axis=1).max() / np.linalg.norm(a_dir, axis=1).max()
     assert abs_err <= 2e-3
     np.testing.assert_allclose(phi, phi_dir, rtol=1e-3)
