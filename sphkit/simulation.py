@@ -10,6 +10,7 @@ import numpy as np
 from .analysis.errors import l1_error, quadrature_weights
 from .eos import EquationOfState
 from .errors import NumericalError, ParameterError, TimestepCollapse, format_indices
+from .hydro import hydro_forces
 from .integrators import Integrator, Leapfrog
 from .kernels import Kernel
 from .neighbours import Box
@@ -187,8 +188,6 @@ class Simulation:
         neighbours -> density -> eos -> hydro forces (+ viscosity) -> gravity
         (only if the scene has it).
         """
-        from .hydro import hydro_forces
-
         p = self.particles
         self.rhs_evals += 1
         # a diverging stage (RK substep, leapfrog predictor) must stop as a
