@@ -44,8 +44,9 @@ def run_scenario(name, overrides=None, out=None, progress=True, figures=True, st
                                       "python": sys.version.split()[0]})
     recorder = Recorder()
     observers = [SnapshotObserver(out_dir), recorder]
-    if progress:
-        observers.append(ProgressBar(stream=stream or sys.stderr))
+    stream = stream or sys.stderr
+    if progress and (stream is not sys.stderr or stream.isatty()):
+        observers.append(ProgressBar(stream=stream))  # not into a log file
     try:
         report = sim.run(scenario.t_end(params), scenario.output_times(params), observers)
     except BaseException as exc:  # Ctrl-C too: the report says how far it got

@@ -38,6 +38,10 @@ class SnapshotObserver(Observer):
     def start(self, sim):
         from .io.vtu import SnapshotWriter
         self.writer = SnapshotWriter(self.directory, prefix=self.prefix)
+        # a run replaces the snapshots an earlier run left in the same
+        # directory, so that snapshot_*.vtu never mixes two runs
+        for old in self.directory.glob(f"{self.prefix}_[0-9][0-9][0-9][0-9].vtu"):
+            old.unlink()
 
     def observe(self, sim):
         self.paths.append(self.writer.write(sim.particles, sim.t, extra=sim.output_fields()))

@@ -125,7 +125,8 @@ class Scenario(abc.ABC):
         """Output times (default: ``n_outputs`` evenly spaced up to ``t_end``)."""
         n = int(params.get("n_outputs", 1))
         t1 = self.t_end(params)
-        return [t1 * (k + 1) / n for k in range(n - 1)] + [t1]
+        # 12 significant digits: 0.2 * 3 / 4 is 0.15, not 0.15000000000000002
+        return [float(f"{t1 * (k + 1) / n:.12g}") for k in range(n - 1)] + [t1]
 
     def analyse(self, recorder, params: dict, directory) -> list:
         """Post-run analysis from a :class:`~sphkit.observers.Recorder` (written files

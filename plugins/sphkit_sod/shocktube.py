@@ -94,8 +94,11 @@ class ShockTube(Scenario):
 
         for key, known in (("kernel", KERNELS), ("integrator", INTEGRATORS)):
             if params[key] not in known:
-                raise ParameterError(f"{key} = {params[key]!r}{did_you_mean(params[key], known)}; "
-                                     f"registered: {', '.join(sorted(known))}")
+                raise ParameterError(
+                    f"unknown {key} {params[key]!r}{did_you_mean(params[key], known)}; "
+                    f"registered: {', '.join(sorted(known))} (a {key} defined in your own "
+                    "module is registered when that module is imported, e.g. by a "
+                    "scenario plugin)")
         (rl, vl, pl), (rr, vr, pr) = self.states(params)
         for name, val in (("rho_l", rl), ("rho_r", rr)):
             if not val > 0:
