@@ -59,6 +59,7 @@ import attrs
 import numpy as np
 
 from .errors import ParameterError, ParticleError, did_you_mean, format_indices
+from .hydro import pair_sum, pair_sum_vec
 
 __all__ = ["Gravity", "DirectGravity", "softened_force", "softened_potential",
            "choose_gravity", "GRAVITY_METHODS"]
@@ -484,13 +485,9 @@ def softening_gradh(kernel, pairs, m, h, rho, omega, G):
     d = kernel.dim
     dphi_i = -(softened_potential(r, h[i]) + r * softened_force(r, h[i])) / h[i]
     dphi_j = -(softened_potential(r, h[j]) + r * softened_force(r, h[j])) / h[j]
-    s = np.bincount(i, m[j] * dphi_i, n) + np.bincount(j, m[i] * dphi_j, n)
-    zeta = -h / (d * rho) * s
+    zeta = -h / (d * rho) * pair_sum(n, pairs, m[j] * dphi_i, m[i] * dphi_j)
     A = zeta / omega
     rsafe = np.where(r > 0, r, 1.0)
     F = 0.5 * G * (A[i] * kernel.dw_dr(r, h[i]) + A[j] * kernel.dw_dr(r, h[j]))
     fe = (F / rsafe)[:, None] * pairs.dx
-    a = np.empty((n, pairs.dx.shape[1]))
-    for k in range(a.shape[1]):
-        a[:, k] = (np.bincount(i, -m[j] * fe[:, k], n) + np.bincount(j, m[i] * fe[:, k], n))
-    return a
+    return pair_sum_vec(n, pairs.dx.shape[1], pairs, -m[j][:, None] * fe, m[i][:, None] * fe)

@@ -26,7 +26,7 @@ import numpy as np
 
 from .neighbours import Pairs
 
-__all__ = ["density_sum", "hydro_forces", "pair_sum", "ForceResult"]
+__all__ = ["density_sum", "hydro_forces", "pair_sum", "pair_sum_vec", "ForceResult"]
 
 
 def pair_sum(n: int, pairs: Pairs, wi, wj=None):
@@ -52,7 +52,8 @@ class ForceResult:
         self.a, self.dudt, self.vsig = a, dudt, vsig
 
 
-def _scatter_vec(n, dim, pairs, fi, fj):
+def pair_sum_vec(n, dim, pairs, fi, fj):
+    """Scatter pair vectors: ``out[i] += fi``, ``out[j] += fj`` (shape (N, dim))."""
     a = np.empty((n, dim))
     for k in range(dim):
         a[:, k] = (np.bincount(pairs.i, weights=fi[:, k], minlength=n)
@@ -104,7 +105,7 @@ def hydro_forces(kernel, pairs: Pairs, v, m, rho, p, c, h, viscosity=None,
     # scalar force factor along e:  a_i -= m_j F e,  a_j += m_i F e
     F = Ai * gi + Aj * gj + visc * g
     fe = F[:, None] * e
-    a = _scatter_vec(n, dim, pairs, -m[j][:, None] * fe, m[i][:, None] * fe)
+    a = pair_sum_vec(n, dim, pairs, -m[j][:, None] * fe, m[i][:, None] * fe)
     # v_ij . grad_i W_ij = (v_ij . e) g
     ve = vr / rsafe
     du_i = m[j] * (Ai * gi + 0.5 * visc * g) * ve

@@ -11,7 +11,7 @@ from typing import ClassVar
 import attrs
 import numpy as np
 
-from .hydro import density_sum
+from .hydro import density_sum, pair_sum
 from .errors import ParameterError
 from .neighbours import Pairs, find_pairs
 
@@ -122,8 +122,8 @@ class AdaptiveH(SmoothingLength):
         wi, dhi = kernel.w_and_dw_dh(r, h[i])   # j as seen by i (zero beyond 2 h_i)
         wj, dhj = kernel.w_and_dw_dh(r, h[j])
         w0, dh0 = kernel.w_and_dw_dh(np.zeros(n), h)
-        rho = m * w0 + np.bincount(i, m[j] * wi, n) + np.bincount(j, m[i] * wj, n)
-        drho = m * dh0 + np.bincount(i, m[j] * dhi, n) + np.bincount(j, m[i] * dhj, n)
+        rho = m * w0 + pair_sum(n, pairs, m[j] * wi, m[i] * wj)
+        drho = m * dh0 + pair_sum(n, pairs, m[j] * dhi, m[i] * dhj)
         return rho, drho
 
     def _compiled_code(self, kernel, n) -> int:
