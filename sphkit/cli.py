@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -131,6 +132,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("sphkit: interrupted; finished snapshots are kept", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `sphkit show sod | head`: the reader left early
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:  # pragma: no cover
+            pass
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
