@@ -4,7 +4,6 @@ from __future__ import annotations
 from collections import Counter
 
 import attrs
-import numpy as np
 
 __all__ = ["RunReport"]
 

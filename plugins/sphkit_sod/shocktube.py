@@ -125,7 +125,7 @@ class ShockTube(Scenario):
     def initial_particles(self, params) -> Particles:
         (rl, vl, pl), (rr, vr, pr) = self.states(params)
         eos = IdealGas(params["gamma"])
-        x0, xmin, xmax = params["x0"], params["x_min"], params["x_max"]
+        x0, xmax = params["x0"], params["x_max"]
         dxl, dxr = self.spacing(params)
         nl = params["n_left"]
         nr = int(round((xmax - x0) / dxr))

@@ -1,0 +1,178 @@
+r"""Self-gravity: the abstract contract, the softening, and the direct sum.
+
+Only scenes with self-gravity import this module; a shock tube never does.
+The tree solver lives in :mod:`sphkit.treegrav`, which is imported only when
+a tree is actually asked for (:func:`choose_gravity`), and which imports its
+own optional dependency (numba) only when it is first used.
+
+Softening
+---------
+Gravity between SPH particles is softened with the cubic-spline kernel
+(support :math:`2h`) the hydrodynamics uses, so that the gravitational force
+follows from the same mass distribution as the density (Price & Monaghan
+2007, MNRAS 374, 1347, eqs. A1-A2). Per unit :math:`G m_j`, with
+:math:`q = r/h`, the force magnitude :math:`f(r, h)` and potential
+:math:`\phi(r, h)` are
+
+.. math::
+
+    f(r, h) = \begin{cases}
+      h^{-2}\,(\tfrac43 q - \tfrac65 q^3 + \tfrac12 q^4) & 0 \le q < 1 \\
+      h^{-2}\,(\tfrac83 q - 3 q^2 + \tfrac65 q^3 - \tfrac16 q^4
+               - \tfrac{1}{15 q^2}) & 1 \le q < 2 \\
+      r^{-2} & q \ge 2
+    \end{cases}
+
+.. math::
+
+    \phi(r, h) = \begin{cases}
+      h^{-1}\,(\tfrac23 q^2 - \tfrac{3}{10} q^4 + \tfrac{1}{10} q^5
+               - \tfrac75) & 0 \le q < 1 \\
+      h^{-1}\,(\tfrac43 q^2 - q^3 + \tfrac{3}{10} q^4 - \tfrac{1}{30} q^5
+               - \tfrac85 + \tfrac{1}{15 q}) & 1 \le q < 2 \\
+      -r^{-1} & q \ge 2
+    \end{cases}
+
+so that :math:`d\phi/dr = f`, both are continuous at :math:`q = 1, 2`, and
+:math:`\phi(0, h) = -7/(5h)`. The acceleration of particle *i* and its
+potential per unit mass are (attractive: :math:`\hat r_{ij}` points from
+*j* to *i*)
+
+.. math::
+
+    \mathbf a_i = -G \sum_{j \ne i} m_j\, \bar f_{ij}\, \hat{\mathbf r}_{ij},
+    \qquad
+    \Phi_i = G \sum_{j \ne i} m_j\, \bar\phi_{ij},
+    \qquad \mathbf r_{ij} = \mathbf x_i - \mathbf x_j,
+
+with the symmetrised kernels :math:`\bar f_{ij} = \tfrac12[f(r_{ij}, h_i) +
+f(r_{ij}, h_j)]` and :math:`\bar\phi_{ij} = \tfrac12[\phi(r_{ij}, h_i) +
+\phi(r_{ij}, h_j)]`. The pair force is then exactly antisymmetric, so total
+momentum is conserved to round-off, and :math:`W = \tfrac12\sum_i m_i
+\Phi_i`.
+"""
+from __future__ import annotations
+
+import abc
+
+import attrs
+import numpy as np
+
+from ..errors import ParameterError, did_you_mean
+from .softening import softened_force, softened_potential, softening_gradh
+
+__all__ = ["Gravity", "DirectGravity", "softened_force", "softened_potential",
+           "softening_gradh", "choose_gravity", "GRAVITY_METHODS", "DIRECT_BELOW"]
+
+#: methods :func:`choose_gravity` accepts
+GRAVITY_METHODS = ("auto", "direct", "tree")
+
+
+def _positive(instance, attribute, value):
+    if not value > 0:
+        raise ParameterError(f"{type(instance).__name__}.{attribute.name} = {value!r}; expected > 0")
+
+
+def _positive_int(instance, attribute, value):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ParameterError(
+            f"{type(instance).__name__}.{attribute.name} = {value!r}; expected an integer >= 1")
+
+
+@attrs.define
+class Gravity(abc.ABC):
+    """Abstract gravity solver.
+
+    Contract: :meth:`accelerations` takes positions ``x`` (N, 3), masses ``m``
+    (N,) and softening lengths ``h`` (N,) -- the SPH smoothing lengths, so the
+    softening follows h -- and returns the acceleration (N, 3) and the
+    potential per unit mass (N,). Pairwise forces must be antisymmetric so
+    that total momentum is conserved; the potential energy is
+    ``0.5 * sum(m * phi)``.
+
+    Parameters
+    ----------
+    G : float
+        Gravitational constant in the scene's units (1 in code units,
+        6.674e-11 in SI).
+    """
+
+    G: float = attrs.field(default=1.0, validator=_positive)
+
+    @abc.abstractmethod
+    def accelerations(self, x: np.ndarray, m: np.ndarray, h: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(a, phi)``: acceleration (N, 3) and potential (N,)."""
+
+    def gradh_correction(self, kernel, pairs, m, h, rho, omega):
+        """Force term from the softening's dependence on an adaptive h, or ``None``.
+
+        The default is :func:`softening_gradh`, right for any solver whose
+        softening is the cubic spline of length h (the contract above). A
+        solver with a fixed or another softening must override this (return
+        ``None`` for a softening that does not follow h).
+        """
+        return softening_gradh(kernel, pairs, m, h, rho, omega, self.G)
+
+    def potential_energy(self, x, m, h) -> float:
+        """Total gravitational potential energy ``0.5 * sum(m * phi)``."""
+        _, phi = self.accelerations(x, m, h)
+        return 0.5 * float(np.sum(m * phi))
+
+
+# ----------------------------------------------------------------------
+# softening (cubic spline, support 2h; Price & Monaghan 2007)
+# ----------------------------------------------------------------------
+#: below this many particles ``choose_gravity(method="auto")`` picks the direct
+#: sum. benchmarks/bench_gravity.py puts the per-evaluation crossover at
+#: N ~ 200-1200 (0.04 s direct vs 0.011 s tree CPU time at N = 1000); below
+#: 1000 the direct sum costs < 0.03 s, is exact, conserves momentum to
+#: round-off and needs no numba start-up (0.7 s, 19 s when compiling).
+DIRECT_BELOW = 1000
+
+
+def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 0.45,
+                   direct_below: int = DIRECT_BELOW) -> Gravity:
+    """Return a gravity solver suited to ``n`` particles.
+
+    ``"direct"`` gives :class:`DirectGravity` (exact, O(N^2));
+    ``"tree"`` gives :class:`sphkit.treegrav.TreeGravity` (O(N log N),
+    opening angle ``theta``); ``"auto"`` gives the direct sum when
+    ``n < direct_below`` and the tree otherwise. :mod:`sphkit.treegrav` is
+    imported only when the tree is chosen.
+
+    Parameters
+    ----------
+    n : int
+        Number of particles, >= 0.
+    method : {"auto", "direct", "tree"}
+    G : float
+        Gravitational constant, > 0.
+    theta : float
+        Tree opening angle, 0 < theta <= 1.5 (ignored by the direct sum).
+    direct_below : int
+        Size below which ``"auto"`` takes the direct sum.
+
+    Raises
+    ------
+    ParameterError
+        Unknown ``method`` (with the nearest valid name), negative ``n``,
+        or an invalid ``G`` / ``theta``.
+    """
+    if method not in GRAVITY_METHODS:
+        raise ParameterError(
+            f"gravity method {method!r} is not known{did_you_mean(method, GRAVITY_METHODS)}; "
+            f"expected one of {', '.join(GRAVITY_METHODS)}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ParameterError(f"choose_gravity: n = {n!r}; expected an integer >= 0")
+    if method == "auto":
+        method = "direct" if n < direct_below else "tree"
+    if method == "direct":
+        return DirectGravity(G=G)
+    from ..treegrav import TreeGravity
+    return TreeGravity(G=G, theta=theta)
+
+
+
+# after Gravity: direct.py subclasses it; _check_inputs is shared with the tree
+from .direct import DirectGravity, _check_inputs  # noqa: E402,F401

@@ -1,0 +1,172 @@
+"""The direct softened sum: the exact (O(N^2), chunked) gravity reference."""
+from __future__ import annotations
+
+import attrs
+import numpy as np
+
+from ..errors import ParameterError, ParticleError, format_indices
+from . import Gravity, _positive_int
+from .softening import _force_over_r_and_potential
+
+__all__ = ["DirectGravity"]
+
+
+def _check_inputs(owner: str, x, m, h):
+    """Validate and convert ``x`` (N, 3), ``m`` (N,), ``h`` (N,) to float arrays."""
+    x = np.asarray(x, dtype=float)
+    m = np.asarray(m, dtype=float)
+    h = np.asarray(h, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ParameterError(
+            f"{owner}: positions x have shape {x.shape}; expected (N, 3) -- "
+            "self-gravity is three-dimensional")
+    n = x.shape[0]
+    if m.shape != (n,):
+        raise ParameterError(f"{owner}: masses m have shape {m.shape}; expected ({n},)")
+    if h.shape != (n,):
+        raise ParameterError(f"{owner}: softening lengths h have shape {h.shape}; expected ({n},)")
+    bad = np.flatnonzero(~np.isfinite(x).all(axis=1))
+    if bad.size:
+        raise ParticleError(f"{owner}: non-finite positions x at particles "
+                            f"{format_indices(bad)}", field="x", indices=bad)
+    bad = np.flatnonzero(~(np.isfinite(m) & (m >= 0)))
+    if bad.size:
+        raise ParticleError(f"{owner}: masses m = {m[bad[:8]].tolist()} at particles "
+                            f"{format_indices(bad)}; expected finite and >= 0",
+                            field="m", indices=bad)
+    bad = np.flatnonzero(~(np.isfinite(h) & (h > 0)))
+    if bad.size:
+        raise ParticleError(f"{owner}: softening lengths h = {h[bad[:8]].tolist()} at particles "
+                            f"{format_indices(bad)}; expected finite and > 0",
+                            field="h", indices=bad)
+    return x, m, h
+
+
+# ----------------------------------------------------------------------
+# direct summation
+# ----------------------------------------------------------------------
+@attrs.define
+class DirectGravity(Gravity):
+    r"""Direct O(N^2) softened summation: the exact reference.
+
+    .. math::
+
+        \mathbf a_i = -G \sum_{j \ne i} m_j\, \tfrac12\,[f(r_{ij}, h_i) +
+        f(r_{ij}, h_j)]\, \frac{\mathbf x_i - \mathbf x_j}{r_{ij}},
+        \qquad
+        \Phi_i = G \sum_{j \ne i} m_j\, \tfrac12\,[\phi(r_{ij}, h_i) +
+        \phi(r_{ij}, h_j)]
+
+    with :math:`f`, :math:`\phi` the cubic-spline softening of
+    :func:`softened_force` / :func:`softened_potential` (Price & Monaghan
+    2007). Averaging the two kernels makes each pair force exactly
+    antisymmetric (the same floating-point numbers are used for *ij* and
+    *ji*), so :math:`\sum_i m_i \mathbf a_i = 0` to round-off.
+
+    **Self term.** The sum excludes *j = i* for the force (which is zero
+    anyway) *and for the potential*: :math:`\Phi_i` has no
+    :math:`G m_i \phi(0, h_i) = -\tfrac75 G m_i/h_i` self-energy, so that
+    :math:`W = \tfrac12\sum m_i\Phi_i` is the pair sum, which tends to the
+    continuum binding energy as h -> 0. (A code that wants the SPH
+    self-energy, e.g. to match a kernel-smoothed density exactly, adds
+    :math:`-\tfrac75 G m_i / h_i` to each :math:`\Phi_i`.)
+
+    Rows *i* are processed in chunks of ``max(1, chunk_elements // N)``
+    targets, so no N x N array is ever formed; the work buffers take
+    ``50 * max(chunk_elements, N)`` bytes or so (6.6 MB at the default),
+    plus the index arrays of the softened pairs of one chunk. Cost: about
+    15-25 ns of CPU time per pair (numpy, one core), i.e. ~2 s for
+    N = 10^4.
+
+    Parameters
+    ----------
+    G : float
+        Gravitational constant, > 0.
+    chunk_elements : int
+        Upper bound on the number of pairs held at once (chunk rows times N),
+        >= 1. Default 2**17 (131,072): chunks that stay in cache are
+        faster than big ones.
+
+    References
+    ----------
+    Price D. J., Monaghan J. J., 2007, MNRAS 374, 1347.
+    """
+
+    chunk_elements: int = attrs.field(default=2**17, validator=_positive_int)
+
+    def accelerations(self, x, m, h):
+        """Return ``(a, phi)``: acceleration (N, 3) and potential per unit mass (N,).
+
+        Parameters
+        ----------
+        x : (N, 3) array
+            Positions [length].
+        m : (N,) array
+            Masses, >= 0 [mass].
+        h : (N,) array
+            Softening (smoothing) lengths, > 0 [length]; the softening
+            reaches 2h.
+
+        Raises
+        ------
+        ParameterError
+            ``x`` is not (N, 3) or ``m``, ``h`` are not (N,).
+        ParticleError
+            Non-finite positions, negative masses or h <= 0.
+        """
+        x, m, h = _check_inputs(type(self).__name__, x, m, h)
+        n = x.shape[0]
+        a = np.zeros((n, 3))
+        phi = np.zeros(n)
+        if n < 2:
+            return a, phi
+        G = float(self.G)
+        rows = int(max(1, min(n, self.chunk_elements // n)))
+        four_h2 = 4.0 * h * h
+        xs, ys, zs = (np.ascontiguousarray(x[:, k]) for k in range(3))
+        # work buffers, reused for every chunk (allocation would cost ~15 %)
+        fbuf = np.empty((6, rows, n))
+        bbuf = np.empty((2, rows, n), dtype=bool)
+        for s in range(0, n, rows):
+            e = min(n, s + rows)
+            c = e - s
+            dx, dy, dz, r2, fr, inv_r = (b[:c] for b in fbuf)
+            soft, tmp = bbuf[0, :c], bbuf[1, :c]
+            np.subtract(xs[s:e, None], xs[None, :], out=dx)
+            np.subtract(ys[s:e, None], ys[None, :], out=dy)
+            np.subtract(zs[s:e, None], zs[None, :], out=dz)
+            np.multiply(dx, dx, out=r2)
+            np.multiply(dy, dy, out=fr)
+            r2 += fr
+            np.multiply(dz, dz, out=fr)
+            r2 += fr
+            k = np.arange(c)
+            # the self pair: r2 = inf gives 1/r = 0 and is never "softened"
+            r2[k, s + k] = np.inf
+            # softened where r < 2 max(h_i, h_j)
+            np.less(r2, four_h2[s:e, None], out=soft)
+            np.less(r2, four_h2[None, :], out=tmp)
+            soft |= tmp
+            np.sqrt(r2, out=fr)
+            with np.errstate(divide="ignore"):  # coincident pairs: inf, but soft
+                np.divide(1.0, fr, out=inv_r)
+            np.multiply(inv_r, inv_r, out=fr)
+            fr *= inv_r  # f / r = 1 / r^3
+            ii, jj = np.nonzero(soft)
+            if ii.size:
+                r = np.sqrt(r2[ii, jj])
+                f_i, p_i = _force_over_r_and_potential(r, h[s + ii])
+                f_j, p_j = _force_over_r_and_potential(r, h[jj])
+                fr[ii, jj] = 0.5 * (f_i + f_j)
+                inv_r[ii, jj] = -0.5 * (p_i + p_j)
+            phi[s:e] = -G * (inv_r @ m)
+            fr *= m[None, :]
+            a[s:e, 0] = -G * np.einsum("ij,ij->i", fr, dx)
+            a[s:e, 1] = -G * np.einsum("ij,ij->i", fr, dy)
+            a[s:e, 2] = -G * np.einsum("ij,ij->i", fr, dz)
+        return a, phi
+
+
+# ----------------------------------------------------------------------
+# choosing a solver
+# ----------------------------------------------------------------------

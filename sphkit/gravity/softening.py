@@ -1,0 +1,170 @@
+"""Cubic-spline softened gravity (Price & Monaghan 2007): force, potential, grad-h terms."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..hydro import pair_sum, pair_sum_vec
+
+__all__ = ["softened_force", "softened_potential", "softening_gradh"]
+
+
+def _broadcast(r, h):
+    r = np.asarray(r, dtype=float)
+    h = np.asarray(h, dtype=float)
+    return np.broadcast_arrays(r, h)
+
+
+def softened_force(r, h):
+    r"""Softened force magnitude per unit :math:`G m_j`, cubic spline (support 2h).
+
+    .. math::
+        f = h^{-2}(\tfrac43 q - \tfrac65 q^3 + \tfrac12 q^4),\ q<1;\quad
+        h^{-2}(\tfrac83 q - 3q^2 + \tfrac65 q^3 - \tfrac16 q^4 - \tfrac{1}{15q^2}),
+        \ 1\le q<2;\quad r^{-2},\ q \ge 2
+
+    with :math:`q = r/h`. It is the magnitude of an attraction: the
+    acceleration of *i* towards *j* is
+    :math:`\mathbf a_i = -G m_j f(r_{ij}, h)\,\hat{\mathbf r}_{ij}`,
+    :math:`\mathbf r_{ij} = \mathbf x_i - \mathbf x_j`. ``f(0, h) = 0``.
+
+    Parameters
+    ----------
+    r : array_like
+        Separations, >= 0 [length].
+    h : array_like
+        Smoothing lengths, > 0 [length]; broadcast against ``r``.
+
+    Returns
+    -------
+    numpy.ndarray or float
+        ``f`` [1/length^2], the shape of ``broadcast(r, h)``.
+
+    References
+    ----------
+    Price D. J., Monaghan J. J., 2007, MNRAS 374, 1347, eq. (A1).
+    """
+    r, h = _broadcast(r, h)
+    out = np.empty(r.shape)
+    q = r / h
+    inner = q < 1.0
+    outer = (q >= 1.0) & (q < 2.0)
+    far = ~(inner | outer)
+    qi, hi = q[inner], h[inner]
+    out[inner] = qi * (4.0 / 3.0 + qi * qi * (-1.2 + 0.5 * qi)) / (hi * hi)
+    qo, ho = q[outer], h[outer]
+    out[outer] = (qo * (8.0 / 3.0 + qo * (-3.0 + qo * (1.2 - qo / 6.0)))
+                  - 1.0 / (15.0 * qo * qo)) / (ho * ho)
+    rf = r[far]
+    out[far] = 1.0 / (rf * rf)
+    return float(out) if out.ndim == 0 else out
+
+
+def softened_potential(r, h):
+    r"""Softened potential per unit :math:`G m_j`, cubic spline (support 2h).
+
+    .. math::
+        \phi = h^{-1}(\tfrac23 q^2 - \tfrac{3}{10} q^4 + \tfrac{1}{10} q^5 - \tfrac75),\ q<1;
+        \quad h^{-1}(\tfrac43 q^2 - q^3 + \tfrac{3}{10} q^4 - \tfrac{1}{30} q^5
+        - \tfrac85 + \tfrac{1}{15q}),\ 1\le q<2;\quad -r^{-1},\ q \ge 2
+
+    with :math:`q = r/h`, so that :math:`d\phi/dr` = :func:`softened_force`
+    and :math:`\phi(0, h) = -7/(5h)`. The potential of particle *i* due to
+    *j* is :math:`G m_j \phi(r_{ij}, h)` (negative).
+
+    Parameters
+    ----------
+    r : array_like
+        Separations, >= 0 [length].
+    h : array_like
+        Smoothing lengths, > 0 [length]; broadcast against ``r``.
+
+    Returns
+    -------
+    numpy.ndarray or float
+        ``phi`` [1/length], the shape of ``broadcast(r, h)``.
+
+    References
+    ----------
+    Price D. J., Monaghan J. J., 2007, MNRAS 374, 1347, eq. (A2).
+    """
+    r, h = _broadcast(r, h)
+    out = np.empty(r.shape)
+    q = r / h
+    inner = q < 1.0
+    outer = (q >= 1.0) & (q < 2.0)
+    far = ~(inner | outer)
+    qi, hi = q[inner], h[inner]
+    q2 = qi * qi
+    out[inner] = (q2 * (2.0 / 3.0 + q2 * (-0.3 + 0.1 * qi)) - 1.4) / hi
+    qo, ho = q[outer], h[outer]
+    q2 = qo * qo
+    out[outer] = (q2 * (4.0 / 3.0 + qo * (-1.0 + qo * (0.3 - qo / 30.0)))
+                  - 1.6 + 1.0 / (15.0 * qo)) / ho
+    out[far] = -1.0 / r[far]
+    return float(out) if out.ndim == 0 else out
+
+
+def _force_over_r_and_potential(r, h):
+    """``(f(r, h) / r, phi(r, h))`` on 1-D arrays; finite at r = 0 (f/r -> 4/(3h^3))."""
+    out_f = np.empty(r.shape)
+    out_p = np.empty(r.shape)
+    q = r / h
+    inner = q < 1.0
+    outer = (q >= 1.0) & (q < 2.0)
+    far = ~(inner | outer)
+    qi, hi = q[inner], h[inner]
+    q2 = qi * qi
+    out_f[inner] = (4.0 / 3.0 + q2 * (-1.2 + 0.5 * qi)) / (hi * hi * hi)
+    out_p[inner] = (q2 * (2.0 / 3.0 + q2 * (-0.3 + 0.1 * qi)) - 1.4) / hi
+    qo, ho = q[outer], h[outer]
+    q2 = qo * qo
+    out_f[outer] = (8.0 / 3.0 + qo * (-3.0 + qo * (1.2 - qo / 6.0))
+                    - 1.0 / (15.0 * q2 * qo)) / (ho * ho * ho)
+    out_p[outer] = (q2 * (4.0 / 3.0 + qo * (-1.0 + qo * (0.3 - qo / 30.0)))
+                    - 1.6 + 1.0 / (15.0 * qo)) / ho
+    rf = r[far]
+    out_f[far] = 1.0 / (rf * rf * rf)
+    out_p[far] = -1.0 / rf
+    return out_f, out_p
+
+
+def softening_gradh(kernel, pairs, m, h, rho, omega, G):
+    r"""Acceleration from the variation of the softening length with h (grad-h terms).
+
+    When the softening follows an adaptive h, the potential energy changes
+    as h does; energy is conserved only with the correction of Price &
+    Monaghan (2007, eq. 28):
+
+    .. math::
+        \mathbf a_i = -\frac{G}{2}\sum_j m_j\Big[\frac{\zeta_i}{\Omega_i}\nabla_i W_{ij}(h_i)
+                     + \frac{\zeta_j}{\Omega_j}\nabla_i W_{ij}(h_j)\Big],\qquad
+        \zeta_i = \frac{\partial h_i}{\partial\rho_i}\sum_j m_j
+                  \frac{\partial\phi(r_{ij}, h_i)}{\partial h_i}
+
+    with :math:`\partial h/\partial\rho = -h/(d\rho)` and
+    :math:`\partial\phi/\partial h = -(\phi + r\,d\phi/dr)/h` (zero beyond 2h,
+    so the sums run over the SPH neighbour pairs). The self term is left out,
+    matching the potential energy of :class:`DirectGravity`. Pairwise
+    antisymmetric, like the hydrodynamic forces.
+
+    Parameters
+    ----------
+    kernel : Kernel
+        The SPH kernel (its gradient carries the density's response to motion).
+    pairs : Pairs
+        The neighbour pairs of the density solve (i < j).
+    m, h, rho, omega : (N,) arrays
+    G : float
+    """
+    i, j, r = pairs.i, pairs.j, pairs.r
+    n = m.size
+    d = kernel.dim
+    dphi_i = -(softened_potential(r, h[i]) + r * softened_force(r, h[i])) / h[i]
+    dphi_j = -(softened_potential(r, h[j]) + r * softened_force(r, h[j])) / h[j]
+    zeta = -h / (d * rho) * pair_sum(n, pairs, m[j] * dphi_i, m[i] * dphi_j)
+    A = zeta / omega
+    rsafe = np.where(r > 0, r, 1.0)
+    F = 0.5 * G * (A[i] * kernel.dw_dr(r, h[i]) + A[j] * kernel.dw_dr(r, h[j]))
+    fe = (F / rsafe)[:, None] * pairs.dx
+    return pair_sum_vec(n, pairs.dx.shape[1], pairs, -m[j][:, None] * fe, m[i][:, None] * fe)
+
