@@ -102,7 +102,25 @@ class Gravity(abc.ABC):
     @abc.abstractmethod
     def accelerations(self, x: np.ndarray, m: np.ndarray, h: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(a, phi)``: acceleration (N, 3) and potential (N,)."""
+        """Return ``(a, phi)``: acceleration (N, 3) and potential per unit mass (N,).
+
+        Parameters
+        ----------
+        x : (N, 3) array
+            Positions [length].
+        m : (N,) array
+            Masses, >= 0 [mass].
+        h : (N,) array
+            Softening (smoothing) lengths, > 0 [length]; the softening
+            reaches 2h.
+
+        Raises
+        ------
+        ParameterError
+            ``x`` is not (N, 3) or ``m``, ``h`` are not (N,).
+        ParticleError
+            Non-finite positions, negative masses or h <= 0.
+        """
 
     def gradh_correction(self, kernel, pairs, m, h, rho, omega):
         """Force term from the softening's dependence on an adaptive h, or ``None``.

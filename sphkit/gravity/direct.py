@@ -95,25 +95,7 @@ class DirectGravity(Gravity):
     chunk_elements: int = attrs.field(default=2**17, validator=_positive_int)
 
     def accelerations(self, x, m, h):
-        """Return ``(a, phi)``: acceleration (N, 3) and potential per unit mass (N,).
-
-        Parameters
-        ----------
-        x : (N, 3) array
-            Positions [length].
-        m : (N,) array
-            Masses, >= 0 [mass].
-        h : (N,) array
-            Softening (smoothing) lengths, > 0 [length]; the softening
-            reaches 2h.
-
-        Raises
-        ------
-        ParameterError
-            ``x`` is not (N, 3) or ``m``, ``h`` are not (N,).
-        ParticleError
-            Non-finite positions, negative masses or h <= 0.
-        """
+        """:meth:`Gravity.accelerations` by the direct sum."""
         x, m, h = _check_inputs(type(self).__name__, x, m, h)
         n = x.shape[0]
         a = np.zeros((n, 3))

@@ -44,18 +44,8 @@ def softened_force(r, h):
     Price D. J., Monaghan J. J., 2007, MNRAS 374, 1347, eq. (A1).
     """
     r, h = _broadcast(r, h)
-    out = np.empty(r.shape)
-    q = r / h
-    inner = q < 1.0
-    outer = (q >= 1.0) & (q < 2.0)
-    far = ~(inner | outer)
-    qi, hi = q[inner], h[inner]
-    out[inner] = qi * (4.0 / 3.0 + qi * qi * (-1.2 + 0.5 * qi)) / (hi * hi)
-    qo, ho = q[outer], h[outer]
-    out[outer] = (qo * (8.0 / 3.0 + qo * (-3.0 + qo * (1.2 - qo / 6.0)))
-                  - 1.0 / (15.0 * qo * qo)) / (ho * ho)
-    rf = r[far]
-    out[far] = 1.0 / (rf * rf)
+    f_over_r, _ = _force_over_r_and_potential(r.ravel(), h.ravel())
+    out = (r.ravel() * f_over_r).reshape(r.shape)
     return float(out) if out.ndim == 0 else out
 
 
@@ -88,24 +78,17 @@ def softened_potential(r, h):
     Price D. J., Monaghan J. J., 2007, MNRAS 374, 1347, eq. (A2).
     """
     r, h = _broadcast(r, h)
-    out = np.empty(r.shape)
-    q = r / h
-    inner = q < 1.0
-    outer = (q >= 1.0) & (q < 2.0)
-    far = ~(inner | outer)
-    qi, hi = q[inner], h[inner]
-    q2 = qi * qi
-    out[inner] = (q2 * (2.0 / 3.0 + q2 * (-0.3 + 0.1 * qi)) - 1.4) / hi
-    qo, ho = q[outer], h[outer]
-    q2 = qo * qo
-    out[outer] = (q2 * (4.0 / 3.0 + qo * (-1.0 + qo * (0.3 - qo / 30.0)))
-                  - 1.6 + 1.0 / (15.0 * qo)) / ho
-    out[far] = -1.0 / r[far]
+    _, phi = _force_over_r_and_potential(r.ravel(), h.ravel())
+    out = phi.reshape(r.shape)
     return float(out) if out.ndim == 0 else out
 
 
 def _force_over_r_and_potential(r, h):
-    """``(f(r, h) / r, phi(r, h))`` on 1-D arrays; finite at r = 0 (f/r -> 4/(3h^3))."""
+    """``(f(r, h) / r, phi(r, h))`` on 1-D arrays; finite at r = 0 (f/r -> 4/(3h^3)).
+
+    The one piecewise evaluation of the softened force and potential that
+    every public function and solver here uses.
+    """
     out_f = np.empty(r.shape)
     out_p = np.empty(r.shape)
     q = r / h
@@ -159,8 +142,11 @@ def softening_gradh(kernel, pairs, m, h, rho, omega, G):
     i, j, r = pairs.i, pairs.j, pairs.r
     n = m.size
     d = kernel.dim
-    dphi_i = -(softened_potential(r, h[i]) + r * softened_force(r, h[i])) / h[i]
-    dphi_j = -(softened_potential(r, h[j]) + r * softened_force(r, h[j])) / h[j]
+    # d phi / dh = -(phi + r f) / h, with r f = r^2 (f / r)
+    fr_i, phi_i = _force_over_r_and_potential(r, h[i])
+    fr_j, phi_j = _force_over_r_and_potential(r, h[j])
+    dphi_i = -(phi_i + r * r * fr_i) / h[i]
+    dphi_j = -(phi_j + r * r * fr_j) / h[j]
     zeta = -h / (d * rho) * pair_sum(n, pairs, m[j] * dphi_i, m[i] * dphi_j)
     A = zeta / omega
     rsafe = np.where(r > 0, r, 1.0)
