@@ -76,7 +76,7 @@ _STARTUP = """
 import time
 t0 = time.perf_counter()
 import numpy as np
-from sphkit.treegrav import TreeGravity
+from sphkit.gravity.tree import TreeGravity
 t1 = time.perf_counter()
 rng = np.random.default_rng(0)
 x = rng.normal(size=(1000, 3)); m = np.full(1000, 1e-3); h = np.full(1000, 0.05)
@@ -112,7 +112,7 @@ def main(argv=None) -> int:
     sizes = [1000, 3000, 10_000] if args.quick else sorted(args.sizes)
 
     import numba
-    from sphkit.treegrav import TreeGravity
+    from sphkit.gravity.tree import TreeGravity
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average at start {load:.2f} (other processes share the CPUs: wall times "
@@ -176,7 +176,7 @@ def main(argv=None) -> int:
             if pd > pt:
                 print(f"  fitted crossover (direct = tree): N ~ {np.exp((kt - kd) / (pd - pt)):.0f}")
 
-    print("\ntree start-up in a fresh interpreter (import sphkit.treegrav; first call on "
+    print("\ntree start-up in a fresh interpreter (import sphkit.gravity.tree; first call on "
           "N = 1000, which imports numba and compiles or loads the kernels; second call):")
     with tempfile.TemporaryDirectory() as empty:
         for label in ("empty numba cache", "filled cache     "):

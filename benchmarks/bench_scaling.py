@@ -161,7 +161,7 @@ def main(argv=None):
     tree_first = None
     if "tree" in args.series:
         try:
-            from sphkit.treegrav import TreeGravity
+            from sphkit.gravity.tree import TreeGravity
         except ImportError as e:  # pragma: no cover
             print(f"tree series left out: {e}")
         else:

@@ -9,7 +9,8 @@ import numpy as np
 
 from .analysis.errors import l1_error, quadrature_weights
 from .eos import EquationOfState
-from .errors import NumericalError, ParameterError, TimestepCollapse, format_indices
+from .errors import (NumericalError, ParameterError, TimestepCollapse, did_you_mean,
+                     format_indices)
 from .hydro import hydro_forces
 from .integrators import Integrator, Leapfrog
 from .kernels import Kernel
@@ -20,7 +21,21 @@ from .smoothing import ConstantH, SmoothingLength
 from .timestep import TimestepPolicy
 from .viscosity import Viscosity
 
-__all__ = ["Simulation", "Derived"]
+__all__ = ["Simulation", "Derived", "ENGINES"]
+
+#: values of ``Simulation.engine``
+ENGINES = ("auto", "numpy", "compiled")
+
+
+def _engine_threshold():
+    from .engine import COMPILED_ABOVE
+    return COMPILED_ABOVE
+
+
+def _default_gradh(gravity) -> bool:
+    """Whether the solver keeps Gravity's own softening grad-h term (the engine fuses it)."""
+    from .gravity import Gravity
+    return type(gravity).gradh_correction is Gravity.gradh_correction
 
 
 @attrs.define
@@ -91,6 +106,15 @@ class Simulation:
         relaxation. Default none.
     box : Box or None
         Periodic box for the neighbour search.
+    engine : {"auto", "numpy", "compiled"}
+        How the right-hand side is evaluated. ``"numpy"``: the readable
+        reference path (pair arrays, :mod:`sphkit.hydro`). ``"compiled"``:
+        :mod:`sphkit.engine` (numba; neighbour lists, fused loops, threads),
+        the same equations; a ``ParameterError`` if the components cannot be
+        compiled. ``"auto"`` (default): compiled from
+        :data:`sphkit.engine.COMPILED_ABOVE` particles up when numba is
+        installed, falling back to numpy with a one-line notice (logger
+        ``sphkit.engine``) for a component that cannot be compiled.
     reference : callable or None
         ``reference(t, particles) -> dict`` of exact fields (``rho``, ``v``,
         ``p``, ``u``) at the particle positions, NaN where undefined; the run
@@ -113,6 +137,7 @@ class Simulation:
     gravity_gradh: bool = True
     forces: tuple = attrs.field(default=(), converter=tuple)
     box: Box | None = None
+    engine: str = attrs.field(default="auto")
     reference: Callable | None = None
     name: str = ""
     t: float = 0.0
@@ -128,6 +153,15 @@ class Simulation:
     _observers: tuple = attrs.field(default=(), init=False)
     _h_failures: int = attrs.field(default=0, init=False)
     _fixed_over: float = attrs.field(default=0.0, init=False)
+    _engine: object = attrs.field(default=None, init=False)
+    _engine_note: dict | None = attrs.field(default=None, init=False)
+
+    @engine.validator
+    def _check_engine(self, attribute, value):
+        if value not in ENGINES:
+            raise ParameterError(f"Simulation.engine = {value!r} is not known"
+                                 f"{did_you_mean(str(value), ENGINES)}; expected one of "
+                                 f"{', '.join(ENGINES)}")
 
     def __attrs_post_init__(self):
         self.particles = self.particles.copy().validate()
@@ -194,7 +228,11 @@ class Simulation:
         # NumericalError naming the particles, not as scipy's ValueError
         _check_finite(t, x, v, u, "in a right-hand-side evaluation at stage time t "
                       "(try a smaller timestep)")
-        dens = self.smoothing.density(self.kernel, x, p.m, p.h, self.box)
+        eng = self._resolve_engine()
+        if eng is None:
+            dens = self.smoothing.density(self.kernel, x, p.m, p.h, self.box)
+        else:
+            dens = eng.density(x, p.m, p.h)
         rho, h = dens.rho, dens.h
         try:
             self.eos.validate(rho, u)
@@ -203,16 +241,24 @@ class Simulation:
                                  indices=e.indices) from None
         pr = self.eos.pressure(rho, u)
         cs = self.eos.sound_speed(rho, u)
-        f = hydro_forces(self.kernel, dens.pairs, v, p.m, rho, pr, cs, h,
-                         self.viscosity, dens.omega)
-        a, dudt = f.a, f.dudt
+        grav = self.gravity
+        gradh = grav is not None and dens.omega is not None and self.gravity_gradh
+        if eng is None:
+            f = hydro_forces(self.kernel, dens.pairs, v, p.m, rho, pr, cs, h,
+                             self.viscosity, dens.omega)
+            a, dudt, vsig, n_pairs = f.a, f.dudt, f.vsig, len(dens.pairs)
+        else:
+            # the softening's grad-h term is fused into the force loop when the
+            # solver keeps the default (cubic spline softening of length h)
+            fused = gradh and _default_gradh(grav)
+            a, dudt, vsig, n_pairs = eng.forces(v, pr, cs, grav.G if fused else None)
         phi = None
-        if self.gravity is not None:
-            ag, phi = self.gravity.accelerations(x, p.m, h)
+        if grav is not None:
+            ag, phi = grav.accelerations(x, p.m, h)
             a += ag
-            if dens.omega is not None and self.gravity_gradh:
-                corr = self.gravity.gradh_correction(self.kernel, dens.pairs, p.m, h, rho,
-                                                     dens.omega)
+            if gradh and (eng is None or not _default_gradh(grav)):
+                pairs = dens.pairs if eng is None else eng.pairs()
+                corr = grav.gradh_correction(self.kernel, pairs, p.m, h, rho, dens.omega)
                 if corr is not None:
                     a += corr
         for force in self.forces:
@@ -223,11 +269,37 @@ class Simulation:
             a[p.fixed] = 0.0
             dudt[p.fixed] = 0.0
         self._h_failures += dens.failed.size
-        self.last = Derived(rho=rho, p=pr, cs=cs, h=h, vsig=f.vsig, a=a, dudt=dudt, u=u,
-                            phi=phi, omega=dens.omega, n_pairs=len(dens.pairs),
+        self.last = Derived(rho=rho, p=pr, cs=cs, h=h, vsig=vsig, a=a, dudt=dudt, u=u,
+                            phi=phi, omega=dens.omega, n_pairs=n_pairs,
                             failed=dens.failed)
         self._last_current = x is p.x and v is p.v and u is p.u
         return a, dudt
+
+    def _resolve_engine(self):
+        """The compiled engine, or None for the numpy path (decided once per Simulation)."""
+        if self._engine_note is not None:
+            return self._engine
+        note = {"class": "numpy"}
+        if self.engine == "numpy":
+            note["reason"] = "engine='numpy'"
+        elif self.engine == "auto" and self.particles.n < _engine_threshold():
+            note["reason"] = f"auto: fewer than {_engine_threshold()} particles"
+        else:
+            from .engine import CompiledEngine
+            from .engine.codegen import NotCompilable
+            try:
+                self._engine = CompiledEngine(self.kernel, self.viscosity, self.smoothing,
+                                              self.box, gravity=self.gravity is not None)
+                note = self._engine.describe()
+            except NotCompilable as e:
+                if self.engine == "compiled":
+                    raise ParameterError(f"engine='compiled': {e}") from None
+                import logging
+                logging.getLogger("sphkit.engine").warning(
+                    "sphkit: %s; using the numpy path", e)
+                note["reason"] = str(e)
+        self._engine_note = note
+        return self._engine
 
     def propose_dt(self):
         """The timestep policy applied to the last evaluation; raises on collapse."""
@@ -431,4 +503,6 @@ class Simulation:
         out = {k: desc(getattr(self, k)) for k in ("kernel", "eos", "viscosity", "gravity",
                                                    "integrator", "timestep", "smoothing")}
         out["forces"] = [desc(f) for f in self.forces]
+        self._resolve_engine()
+        out["engine"] = dict(self._engine_note)
         return out

@@ -93,12 +93,6 @@ class AdaptiveH(SmoothingLength):
     slack : float
         Neighbours are searched within ``slack`` times the current h, so that
         h may grow by that factor before a new search is needed.
-    engine : {"auto", "numpy", "numba"}
-        ``numpy`` works for any kernel; ``numba`` runs the same iteration in a
-        compiled per-particle loop (:mod:`sphkit._fast`, built-in kernels
-        only; identical results to round-off); ``auto`` takes numba for
-        built-in kernels from ``compiled_above`` particles up, where it pays
-        for its load time within one run.
     """
 
     adaptive: ClassVar[bool] = True
@@ -108,14 +102,80 @@ class AdaptiveH(SmoothingLength):
     h_min: float = 0.0
     h_max: float = np.inf
     slack: float = 1.05
-    engine: str = attrs.field(default="auto")
-    compiled_above: int = 1000
 
-    @engine.validator
-    def _check_engine(self, attribute, value):
-        if value not in ("auto", "numpy", "numba"):
-            raise ParameterError(f"AdaptiveH.engine = {value!r}; expected 'auto', 'numpy' "
-                                 "or 'numba'")
+    def _sums(self, kernel, pairs, m, h, n):
+        i, j, r = pairs.i, pairs.j, pairs.r
+        wi, dhi = kernel.w_and_dw_dh(r, h[i])   # j as seen by i (zero beyond 2 h_i)
+        wj, dhj = kernel.w_and_dw_dh(r, h[j])
+        w0, dh0 = kernel.w_and_dw_dh(np.zeros(n), h)
+        rho = m * w0 + pair_sum(n, pairs, m[j] * wi, m[i] * wj)
+        drho = m * dh0 + pair_sum(n, pairs, m[j] * dhi, m[i] * dhj)
+        return rho, drho
+
+    def density(self, kernel, x, m, h, box=None) -> DensityResult:
+        """Density (and h) at positions ``x`` with masses ``m`` and current ``h``."""
+
+
+@attrs.define(frozen=True)
+class ConstantH(SmoothingLength):
+    r"""Fixed h per particle; density by summation with the pair-mean h.
+
+    :math:`\rho_i = \sum_j m_j W(r_{ij}, (h_i + h_j)/2)` (self term included).
+    """
+
+    adaptive: ClassVar[bool] = False
+
+    def density(self, kernel, x, m, h, box=None) -> DensityResult:
+        pairs = find_pairs(x, h, kernel.support, box, symmetric="mean")
+        return DensityResult(density_sum(kernel, pairs, m, h), h, None, pairs)
+
+
+def _positive(instance, attribute, value):
+    if not value > 0:
+        raise ParameterError(f"{type(instance).__name__}.{attribute.name} = {value!r}; "
+                             "expected > 0")
+
+
+@attrs.define(frozen=True)
+class AdaptiveH(SmoothingLength):
+    r"""h and density solved together (Springel & Hernquist 2002; Price 2012).
+
+    Each particle satisfies :math:`h_i = \eta (m_i/\rho_i)^{1/d}` with
+    :math:`\rho_i = \sum_j m_j W(r_{ij}, h_i)`; the root of
+    :math:`f(h) = \rho_{sum}(h) - m (\eta/h)^d` is found by Newton-Raphson
+    inside a bracket (bisection whenever Newton would leave it), at most
+    ``max_iter`` iterations, within ``[h_min, h_max]``. The grad-h factor
+
+    .. math:: \Omega_i = 1 + \frac{h_i}{d\,\rho_i}\sum_j m_j \frac{\partial W_{ij}(h_i)}{\partial h_i}
+
+    enters the forces (:func:`sphkit.hydro.hydro_forces`) so that energy is
+    conserved. Particles whose iteration does not converge, or that meet
+    ``h_max`` without neighbours, keep the bounded h, are listed in
+    ``DensityResult.failed`` and counted in the run report.
+
+    Parameters
+    ----------
+    eta : float
+        :math:`h = \eta (m/\rho)^{1/d}`; 1.2 gives about 58 neighbours in 3D
+        with the cubic spline.
+    tol : float
+        Relative tolerance on h.
+    max_iter : int
+        Iteration cap.
+    h_min, h_max : float
+        Bounds on h (absolute; defaults 0 and inf).
+    slack : float
+        Neighbours are searched within ``slack`` times the current h, so that
+        h may grow by that factor before a new search is needed.
+    """
+
+    adaptive: ClassVar[bool] = True
+    eta: float = attrs.field(default=1.2, validator=_positive)
+    tol: float = attrs.field(default=1e-5, validator=_positive)
+    max_iter: int = attrs.field(default=30, validator=_positive)
+    h_min: float = 0.0
+    h_max: float = np.inf
+    slack: float = 1.05
 
     def _sums(self, kernel, pairs, m, h, n):
         i, j, r = pairs.i, pairs.j, pairs.r
@@ -144,9 +204,6 @@ class AdaptiveH(SmoothingLength):
         return code
 
     def density(self, kernel, x, m, h, box=None) -> DensityResult:
-        code = self._compiled_code(kernel, x.shape[0])
-        if code >= 0:
-            return self._density_compiled(code, kernel, x, m, h, box)
         n, d = x.shape
         h = np.clip(np.array(h, dtype=float), self.h_min, self.h_max)
         lo = np.full(n, self.h_min)
@@ -188,37 +245,22 @@ class AdaptiveH(SmoothingLength):
             rho, drho = self._sums(kernel, pairs, m, h, n)
         return self._result(kernel, pairs, m, h, rho, drho, active, d)
 
-    def _density_compiled(self, code, kernel, x, m, h, box):
-        from ._fast import density_solve
+    def finish(self, m, h, rho, drho, active, d):
+        r"""Grad-h factors and failed particles from the converged sums.
 
-        n, d = x.shape
-        h = np.clip(np.array(h, dtype=float), self.h_min, self.h_max)
-        h_search = h * self.slack
-        for _ in range(self.max_iter):
-            pairs = find_pairs(x, h_search, kernel.support, box, symmetric="max")
-            h_new, rho, drho, active, overflow = density_solve(
-                code, kernel, pairs, m, h, h_search, self.eta, self.tol, self.max_iter,
-                self.h_min, self.h_max)
-            if not overflow.any():
-                break
-            # some h outgrew the search radius: widen it and solve again from there
-            h = h_new
-            h_search = np.maximum(h_search, h * self.slack)
-        else:
-            # still outgrowing after max_iter searches: sum at the searched radius
-            # and report those particles as failed
-            h_new = np.where(overflow, h_search, h_new)
-            rho, drho = self._sums(kernel, pairs, m, h_new, n)
-            active = active | overflow
-        return self._result(kernel, pairs, m, h_new, rho, drho, active, d)
-
-    def _result(self, kernel, pairs, m, h, rho, drho, active, d):
+        :math:`\Omega = 1 + h/(d\rho)\,\partial\rho/\partial h`, guarded to 1 where it
+        falls below 0.1; failed: not converged, or h pinned at a bound.
+        Shared by the numpy path and the compiled engine.
+        """
         omega = 1.0 + h / (d * rho) * drho
-        # particles that did not converge, or whose h is pinned at a bound
         rho_h = m * (self.eta / h)**d
         stuck = active | (np.abs(rho - rho_h) > 10 * self.tol * d * rho)
         failed = np.flatnonzero(stuck)
         omega = np.where(omega > 0.1, omega, 1.0)  # guard the correction, never divide by ~0
+        return omega, failed
+
+    def _result(self, kernel, pairs, m, h, rho, drho, active, d):
+        omega, failed = self.finish(m, h, rho, drho, active, d)
         keep = pairs.r < kernel.support * np.maximum(h[pairs.i], h[pairs.j])
         final = Pairs(pairs.i[keep], pairs.j[keep], pairs.dx[keep], pairs.r[keep])
         return DensityResult(rho, h, omega, final, failed)

@@ -109,12 +109,20 @@ def relation_error(smoothing, m, rho, h, dim):
 # the h-rho relation
 # ----------------------------------------------------------------------
 def _engine(name):
-    if name == "numba":
+    if name == "compiled":
         pytest.importorskip("numba")
     return name
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def density(smoothing, engine, kernel, x, m, h, box=None):
+    """The density solve on the numpy path or in the compiled engine."""
+    if engine == "numpy":
+        return smoothing.density(kernel, x, m, h, box)
+    from sphkit.engine import CompiledEngine
+    return CompiledEngine(kernel, None, smoothing, box).density(x, m, h)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
 @pytest.mark.parametrize("tol", [None, 1e-3, 1e-10])
 def test_h_rho_relation_3d_gradient(tol, engine):
     """3D jittered lattice with a density gradient (periodic, N = 1728).
@@ -123,16 +131,16 @@ def test_h_rho_relation_3d_gradient(tol, engine):
     0.9992 (1e-3); rho_max/rho_min = 2.29, Omega in [0.83, 1.17]. tol = 1e-10
     failed 72 of 1728 particles (tol = 1e-8: 2) and took 6x longer before the
     fix in ``AdaptiveH.density`` that stops bisecting away from a round-off
-    root. Both engines (numpy, compiled numba loop) are checked.
+    root. Both engines (numpy, the compiled engine) are checked.
     """
-    kw = {"engine": _engine(engine)}
-    smoothing = AdaptiveH(**kw) if tol is None else AdaptiveH(tol=tol, **kw)
+    _engine(engine)
+    smoothing = AdaptiveH() if tol is None else AdaptiveH(tol=tol)
     n = 12
     x = gradient_lattice(n, seed=1)
     N = len(x)
     m = np.full(N, 1.0 / N)
     kernel = CubicSpline(3)
-    dens = smoothing.density(kernel, x, m, np.full(N, 1.2 / n), BOX)
+    dens = density(smoothing, engine, kernel, x, m, np.full(N, 1.2 / n), BOX)
     print(f"tol = {smoothing.tol}, engine = {engine}")
     assert dens.failed.size == 0, dens.failed
     # the problem is not trivially uniform
@@ -165,7 +173,7 @@ def test_h_rho_relation_sod_refresh():
     np.testing.assert_allclose(p.rho, brute_density(sim.kernel, p.x, p.m, p.h), rtol=1e-12)
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
 def test_h_bounds_respected_and_pinned_particles_failed(engine):
     """h_min/h_max that bind: every h stays inside; the particles pinned at a
     bound (within 2 tol of it) are exactly those whose unbounded h lies outside, and exactly those
@@ -179,7 +187,7 @@ def test_h_bounds_respected_and_pinned_particles_failed(engine):
     m = np.full(N, 1.0 / N)
     kernel = CubicSpline(3)
     engine = _engine(engine)
-    free = AdaptiveH(engine=engine).density(kernel, x, m, np.full(N, 1.2 / n), BOX)
+    free = density(AdaptiveH(), engine, kernel, x, m, np.full(N, 1.2 / n), BOX)
     assert free.failed.size == 0
     hs = np.sort(free.h)
     tol = AdaptiveH().tol
@@ -193,8 +201,8 @@ def test_h_bounds_respected_and_pinned_particles_failed(engine):
         return 0.5 * (hs[best] + hs[best + 1])
 
     h_min, h_max = bound_near(N // 5), bound_near(4 * N // 5)
-    s = AdaptiveH(h_min=h_min, h_max=h_max, engine=engine)
-    dens = s.density(kernel, x, m, np.full(N, 1.2 / n), BOX)
+    s = AdaptiveH(h_min=h_min, h_max=h_max)
+    dens = density(s, engine, kernel, x, m, np.full(N, 1.2 / n), BOX)
     assert dens.h.min() >= h_min and dens.h.max() <= h_max
     must_pin = np.flatnonzero((free.h < h_min) | (free.h > h_max))
     assert must_pin.size > 0.3 * N
@@ -209,8 +217,8 @@ def test_h_bounds_respected_and_pinned_particles_failed(engine):
     assert np.all(err[inside] <= 1.01 * dens.omega[inside] * s.tol)
     assert np.all(np.isfinite(dens.rho)) and np.all(np.isfinite(dens.omega))
     # bounds that do not bind change nothing beyond the tolerance
-    loose = AdaptiveH(h_min=0.5 * hs[0], h_max=2 * hs[-1], engine=engine).density(
-        kernel, x, m, np.full(N, 1.2 / n), BOX)
+    loose = density(AdaptiveH(h_min=0.5 * hs[0], h_max=2 * hs[-1]), engine,
+                    kernel, x, m, np.full(N, 1.2 / n), BOX)
     assert loose.failed.size == 0
     np.testing.assert_allclose(loose.h, free.h, rtol=3 * tol)
 

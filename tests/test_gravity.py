@@ -57,7 +57,7 @@ def _uniform_sphere(n, seed):
 @pytest.fixture(scope="module")
 def tree_cls():
     pytest.importorskip("numba")
-    from sphkit.treegrav import TreeGravity
+    from sphkit.gravity.tree import TreeGravity
     return TreeGravity
 
 
@@ -324,19 +324,23 @@ def test_choose_gravity(tree_cls):
 
 
 def test_lazy_imports():
-    """Gravity without a tree never imports the tree or numba; a tree imports numba on use."""
+    """A numpy direct sum imports neither the tree nor numba; the compiled direct sum
+    imports numba but not the tree; constructing a tree imports numba only on use."""
     code = textwrap.dedent("""
         import sys
         import numpy as np
-        from sphkit.gravity import choose_gravity
+        from sphkit.gravity import DirectGravity, choose_gravity
         base = 'numba' in sys.modules
-        g = choose_gravity(100, method='auto')
+        g = DirectGravity(engine='numpy')
         g.accelerations(np.eye(3), np.ones(3), np.ones(3))
-        assert 'sphkit.treegrav' not in sys.modules
+        assert 'sphkit.gravity.tree' not in sys.modules
         assert base or 'numba' not in sys.modules
         t = choose_gravity(100, method='tree')
-        assert 'sphkit.treegrav' in sys.modules
+        assert 'sphkit.gravity.tree' in sys.modules
         assert base or 'numba' not in sys.modules, 'constructing a tree imported numba'
+        g = choose_gravity(100, method='auto')
+        g.accelerations(np.eye(3), np.ones(3), np.ones(3))
+        assert 'numba' in sys.modules, 'the compiled direct sum ran without numba?'
         print('ok', base)
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

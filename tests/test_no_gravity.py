@@ -8,7 +8,7 @@ import json
 import subprocess
 import sys
 
-GRAVITY_MODULES = ("sphkit.gravity", "sphkit.treegrav", "pytreegrav", "numba")
+GRAVITY_MODULES = ("sphkit.gravity", "sphkit.gravity.tree", "pytreegrav", "numba")
 
 _PRINT_MODULES = (
     "import json, sys\n"
@@ -60,12 +60,12 @@ def test_positive_control_gravity_scene_imports_gravity():
     )
     loaded = loaded_after(code)
     assert loaded["sphkit.gravity"] is True
-    assert loaded["sphkit.treegrav"] is False
+    assert loaded["sphkit.gravity.tree"] is False
 
 
-def test_positive_control_tree_imports_treegrav():
-    """... and asking for the tree loads sphkit.treegrav, so that name is detectable."""
+def test_positive_control_tree_imports_the_tree_module():
+    """... and asking for the tree loads sphkit.gravity.tree, so that name is detectable."""
     loaded = loaded_after("from sphkit.gravity import choose_gravity\n"
                           "g = choose_gravity(10, method='tree')\n")
     assert loaded["sphkit.gravity"] is True
-    assert loaded["sphkit.treegrav"] is True
+    assert loaded["sphkit.gravity.tree"] is True

@@ -1,7 +1,7 @@
 r"""Self-gravity: the abstract contract, the softening, and the direct sum.
 
 Only scenes with self-gravity import this module; a shock tube never does.
-The tree solver lives in :mod:`sphkit.treegrav`, which is imported only when
+The tree solver lives in :mod:`sphkit.gravity.tree`, which is imported only when
 a tree is actually asked for (:func:`choose_gravity`), and which imports its
 own optional dependency (numba) only when it is first used.
 
@@ -142,11 +142,13 @@ class Gravity(abc.ABC):
 # softening (cubic spline, support 2h; Price & Monaghan 2007)
 # ----------------------------------------------------------------------
 #: below this many particles ``choose_gravity(method="auto")`` picks the direct
-#: sum. benchmarks/bench_gravity.py puts the per-evaluation crossover at
-#: N ~ 200-1200 (0.04 s direct vs 0.011 s tree CPU time at N = 1000); below
-#: 1000 the direct sum costs < 0.03 s, is exact, conserves momentum to
-#: round-off and needs no numba start-up (0.7 s, 19 s when compiling).
-DIRECT_BELOW = 1000
+#: sum. Measured on the compiled versions (threaded direct sum against the
+#: threaded tree at the default theta, 2-core machine, one evaluation each;
+#: ``python benchmarks/bench_gravity.py --crossover``): the direct sum is
+#: faster up to N ~ 2000 (0.012 s against 0.014 s at 2000), the tree from
+#: N ~ 3000 (0.028 s against 0.045 s at 4000). Below the threshold the sum is
+#: exact and conserves momentum and angular momentum to round-off.
+DIRECT_BELOW = 2500
 
 
 def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 0.45,
@@ -154,9 +156,9 @@ def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 
     """Return a gravity solver suited to ``n`` particles.
 
     ``"direct"`` gives :class:`DirectGravity` (exact, O(N^2));
-    ``"tree"`` gives :class:`sphkit.treegrav.TreeGravity` (O(N log N),
+    ``"tree"`` gives :class:`sphkit.gravity.tree.TreeGravity` (O(N log N),
     opening angle ``theta``); ``"auto"`` gives the direct sum when
-    ``n < direct_below`` and the tree otherwise. :mod:`sphkit.treegrav` is
+    ``n < direct_below`` and the tree otherwise. :mod:`sphkit.gravity.tree` is
     imported only when the tree is chosen.
 
     Parameters
@@ -187,7 +189,7 @@ def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 
         method = "direct" if n < direct_below else "tree"
     if method == "direct":
         return DirectGravity(G=G)
-    from ..treegrav import TreeGravity
+    from .tree import TreeGravity
     return TreeGravity(G=G, theta=theta)
 
 

@@ -78,10 +78,20 @@ class DirectGravity(Gravity):
     15-25 ns of CPU time per pair (numpy, one core), i.e. ~2 s for
     N = 10^4.
 
+    **Engines.** ``engine="compiled"`` (the default ``"auto"`` where numba
+    is installed) runs :func:`sphkit.gravity._compiled.direct_sum`: the same
+    sum gathered per target in a threaded numba loop, about 2-4 ns per pair
+    on this project's 2-core machine, with the same symmetric pair forces
+    (momentum and angular momentum conserved to round-off) and results that
+    do not depend on the thread count. ``engine="numpy"`` is the chunked
+    array version below, the reference.
+
     Parameters
     ----------
     G : float
         Gravitational constant, > 0.
+    engine : {"auto", "numpy", "compiled"}
+        See above.
     chunk_elements : int
         Upper bound on the number of pairs held at once (chunk rows times N),
         >= 1. Default 2**17 (131,072): chunks that stay in cache are
@@ -93,15 +103,35 @@ class DirectGravity(Gravity):
     """
 
     chunk_elements: int = attrs.field(default=2**17, validator=_positive_int)
+    engine: str = attrs.field(default="auto")
+
+    @engine.validator
+    def _check_engine(self, attribute, value):
+        if value not in ("auto", "numpy", "compiled"):
+            raise ParameterError(f"DirectGravity.engine = {value!r}; expected 'auto', "
+                                 "'numpy' or 'compiled'")
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`accelerations` runs the compiled loop."""
+        if self.engine == "auto":
+            import importlib.util
+            return importlib.util.find_spec("numba") is not None
+        return self.engine == "compiled"
 
     def accelerations(self, x, m, h):
         """:meth:`Gravity.accelerations` by the direct sum."""
         x, m, h = _check_inputs(type(self).__name__, x, m, h)
         n = x.shape[0]
+        if n < 2:
+            return np.zeros((n, 3)), np.zeros(n)
+        if self.compiled:
+            from ._compiled import direct_sum
+            acc, pot = direct_sum(np.ascontiguousarray(x), m, h)
+            G = float(self.G)
+            return G * acc, G * pot
         a = np.zeros((n, 3))
         phi = np.zeros(n)
-        if n < 2:
-            return a, phi
         G = float(self.G)
         rows = int(max(1, min(n, self.chunk_elements // n)))
         four_h2 = 4.0 * h * h

@@ -5,7 +5,7 @@ import numpy as np
 
 from ..hydro import pair_sum, pair_sum_vec
 
-__all__ = ["softened_force", "softened_potential", "softening_gradh"]
+__all__ = ["softened_force", "softened_potential", "softening_gradh", "pair_softening"]
 
 
 def _broadcast(r, h):
@@ -83,11 +83,41 @@ def softened_potential(r, h):
     return float(out) if out.ndim == 0 else out
 
 
+def _inner(q):
+    """(h^3 f/r, h phi) of the softening for q < 1; scalars or arrays."""
+    q2 = q * q
+    return 4.0 / 3.0 + q2 * (-1.2 + 0.5 * q), q2 * (2.0 / 3.0 + q2 * (-0.3 + 0.1 * q)) - 1.4
+
+
+def _outer(q):
+    """(h^3 f/r, h phi) of the softening for 1 <= q < 2; scalars or arrays."""
+    q2 = q * q
+    return (8.0 / 3.0 + q * (-3.0 + q * (1.2 - q / 6.0)) - 1.0 / (15.0 * q2 * q),
+            q2 * (4.0 / 3.0 + q * (-1.0 + q * (0.3 - q / 30.0))) - 1.6 + 1.0 / (15.0 * q))
+
+
+def pair_softening(r, h):
+    """``(f(r, h) / r, phi(r, h))`` for one pair (scalars); the compiled loops' form.
+
+    The same polynomials as :func:`_force_over_r_and_potential` (``_inner``,
+    ``_outer``), branch by branch; finite at r = 0 (f/r -> 4/(3h^3)).
+    """
+    q = r / h
+    if q < 1.0:
+        a, b = _inner(q)
+        return a / (h * h * h), b / h
+    if q < 2.0:
+        a, b = _outer(q)
+        return a / (h * h * h), b / h
+    return 1.0 / (r * r * r), -1.0 / r
+
+
 def _force_over_r_and_potential(r, h):
     """``(f(r, h) / r, phi(r, h))`` on 1-D arrays; finite at r = 0 (f/r -> 4/(3h^3)).
 
     The one piecewise evaluation of the softened force and potential that
-    every public function and solver here uses.
+    every public function and the numpy solvers use; :func:`pair_softening`
+    is its per-pair twin for compiled loops, built from the same polynomials.
     """
     out_f = np.empty(r.shape)
     out_p = np.empty(r.shape)
@@ -95,16 +125,14 @@ def _force_over_r_and_potential(r, h):
     inner = q < 1.0
     outer = (q >= 1.0) & (q < 2.0)
     far = ~(inner | outer)
-    qi, hi = q[inner], h[inner]
-    q2 = qi * qi
-    out_f[inner] = (4.0 / 3.0 + q2 * (-1.2 + 0.5 * qi)) / (hi * hi * hi)
-    out_p[inner] = (q2 * (2.0 / 3.0 + q2 * (-0.3 + 0.1 * qi)) - 1.4) / hi
-    qo, ho = q[outer], h[outer]
-    q2 = qo * qo
-    out_f[outer] = (8.0 / 3.0 + qo * (-3.0 + qo * (1.2 - qo / 6.0))
-                    - 1.0 / (15.0 * q2 * qo)) / (ho * ho * ho)
-    out_p[outer] = (q2 * (4.0 / 3.0 + qo * (-1.0 + qo * (0.3 - qo / 30.0)))
-                    - 1.6 + 1.0 / (15.0 * qo)) / ho
+    hi = h[inner]
+    a, b = _inner(q[inner])
+    out_f[inner] = a / (hi * hi * hi)
+    out_p[inner] = b / hi
+    ho = h[outer]
+    a, b = _outer(q[outer])
+    out_f[outer] = a / (ho * ho * ho)
+    out_p[outer] = b / ho
     rf = r[far]
     out_f[far] = 1.0 / (rf * rf * rf)
     out_p[far] = -1.0 / rf

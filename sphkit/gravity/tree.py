@@ -76,8 +76,9 @@ import types
 import attrs
 import numpy as np
 
-from .errors import ParameterError
-from .gravity import Gravity, _check_inputs, _positive_int
+from ..errors import ParameterError
+from . import Gravity, _positive_int
+from .direct import _check_inputs
 
 __all__ = ["TreeGravity"]
 
@@ -334,24 +335,10 @@ def _walk(xs, ms, hs, links, node, use_quad, stack_size):
                     dz = zi - xs[j, 2]
                     d2 = dx * dx + dy * dy + dz * dz
                     d = math.sqrt(d2)
-                    fsum = 0.0
-                    psum = 0.0
-                    for w in range(2):
-                        hh = hi if w == 0 else hs[j]
-                        q = d / hh
-                        if q >= 2.0:
-                            fsum += 1.0 / (d2 * d)
-                            psum -= 1.0 / d
-                        elif q < 1.0:
-                            qq = q * q
-                            fsum += (4.0 / 3.0 + qq * (-1.2 + 0.5 * q)) / (hh * hh * hh)
-                            psum += (qq * (2.0 / 3.0 + qq * (-0.3 + 0.1 * q)) - 1.4) / hh
-                        else:
-                            qq = q * q
-                            fsum += (8.0 / 3.0 + q * (-3.0 + q * (1.2 - q / 6.0))
-                                     - 1.0 / (15.0 * qq * q)) / (hh * hh * hh)
-                            psum += (qq * (4.0 / 3.0 + q * (-1.0 + q * (0.3 - q / 30.0)))
-                                     - 1.6 + 1.0 / (15.0 * q)) / hh
+                    f1, p1 = pair_softening(d, hi)
+                    f2, p2 = pair_softening(d, hs[j])
+                    fsum = f1 + f2
+                    psum = p1 + p2
                     fm = 0.5 * fsum * ms[j]
                     ax -= fm * dx
                     ay -= fm * dy
@@ -370,6 +357,7 @@ def _walk(xs, ms, hs, links, node, use_quad, stack_size):
 
 
 _KERNELS = None
+pair_softening = None   # the compiled softening, bound in _kernels()
 
 
 def _kernels():
@@ -382,6 +370,8 @@ def _kernels():
             raise ImportError("TreeGravity needs numba (pip install numba); "
                               "DirectGravity needs nothing beyond numpy") from exc
         prange = numba.prange  # resolved by numba when each kernel compiles
+        global pair_softening
+        from ._compiled import pair_softening
         par = numba.njit(cache=True, parallel=True)
         _KERNELS = types.SimpleNamespace(
             keys=par(_morton_keys),
@@ -412,7 +402,7 @@ class TreeGravity(Gravity):
     particles' kernels), self-pair excluded from force and potential;
     distant nodes enter as monopole + quadrupole, accepted when
     :math:`d > \ell/\theta + \delta` and beyond every softening length (see
-    :mod:`sphkit.treegrav`). Parallel over target particles with numba
+    :mod:`sphkit.gravity.tree`). Parallel over target particles with numba
     threads (``numba.set_num_threads`` sets how many); results do not
     depend on the thread count.
 

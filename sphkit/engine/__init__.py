@@ -1,0 +1,330 @@
+r"""The compiled engine: neighbour lists, fused density/h and force loops, threads.
+
+A :class:`~sphkit.Simulation` evaluates its right-hand side either on the
+numpy reference path (:mod:`sphkit.neighbours`, :mod:`sphkit.hydro`,
+:class:`sphkit.smoothing.AdaptiveH`) or here, with the same equations:
+
+- **neighbours** (:mod:`sphkit.engine.neighbours`): per-particle lists in
+  int32 from a Morton-ordered leaf tree, reused across steps while every
+  particle stays within its list's skin;
+- **density and h** in one pass per particle (the Newton-Raphson solve of
+  :class:`~sphkit.smoothing.AdaptiveH`, or the constant-h sum);
+- **forces**: pressure and viscous accelerations, du/dt, the signal speed
+  and, with self-gravity and an adaptive h, the softening's grad-h term, in
+  one pass per particle;
+- **threads**: numba's parallel loops over particles. Every particle's
+  sums run over its own list in a fixed order, so results are bit-identical
+  for any thread count.
+
+The loops are compiled from the components' own definitions
+(:mod:`sphkit.engine.codegen`); the equation of state is evaluated on whole
+arrays between the two passes by its own numpy methods (it costs O(N), not
+O(pairs)). numba is imported only when a scene uses this engine.
+
+Thread count: :func:`set_threads`, the environment variable
+``SPHKIT_THREADS``, or ``sphkit run --threads N``; default every core.
+"""
+from __future__ import annotations
+
+import logging
+import os
+
+import numpy as np
+
+from ..errors import ParameterError
+
+__all__ = ["CompiledEngine", "set_threads", "threads", "available", "COMPILED_ABOVE"]
+
+#: ``engine="auto"`` compiles from this many particles up; below it, importing
+#: numba and loading the cached loops (about 0.5 s) costs more than it saves
+COMPILED_ABOVE = 1000
+
+_log = logging.getLogger("sphkit.engine")
+_threads_wanted: int | None = None
+
+
+def available() -> bool:
+    """True if numba can be imported."""
+    import importlib.util
+    return importlib.util.find_spec("numba") is not None
+
+
+def _env_threads():
+    raw = os.environ.get("SPHKIT_THREADS")
+    if raw is None or raw == "":
+        return None
+    try:
+        n = int(raw)
+    except ValueError:
+        raise ParameterError(f"SPHKIT_THREADS = {raw!r}; expected a whole number >= 1") from None
+    if n < 1:
+        raise ParameterError(f"SPHKIT_THREADS = {raw!r}; expected a whole number >= 1")
+    return n
+
+
+def _apply_threads():
+    import numba
+
+    n = _threads_wanted if _threads_wanted is not None else _env_threads()
+    top = numba.config.NUMBA_NUM_THREADS
+    if n is None:
+        n = top
+    if n > top:
+        raise ParameterError(f"threads = {n}; this machine allows at most {top} "
+                             "(NUMBA_NUM_THREADS)")
+    numba.set_num_threads(n)
+    return n
+
+
+def set_threads(n: int | None) -> None:
+    """Number of threads of the compiled loops (``None``: every core).
+
+    Overrides ``SPHKIT_THREADS``. Results do not depend on it.
+    """
+    global _threads_wanted
+    if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
+        raise ParameterError(f"threads = {n!r}; expected a whole number >= 1 or None")
+    _threads_wanted = None if n is None else int(n)
+    import sys
+    if "numba" in sys.modules:
+        _apply_threads()
+
+
+def threads() -> int:
+    """Threads the compiled loops will use."""
+    if not available():
+        return 1
+    return _apply_threads()
+
+
+class CompiledEngine:
+    """Compiled right-hand side for one kernel, viscosity and smoothing policy.
+
+    Parameters
+    ----------
+    kernel : Kernel
+    viscosity : Viscosity or None
+    smoothing : ConstantH or AdaptiveH
+    box : Box or None
+    gravity : bool
+        Compile the softening's grad-h pass too (scenes with self-gravity).
+    skin : float
+        Lists are built with radius ``support * h * (1 + skin)`` and reused
+        while ``support * h + 2 * max displacement`` stays inside it.
+    leaf_size : int
+        Particles per leaf of the neighbour tree.
+
+    Raises
+    ------
+    sphkit.engine.codegen.NotCompilable
+        A component cannot be compiled (the caller falls back to numpy).
+    """
+
+    def __init__(self, kernel, viscosity, smoothing, box=None, gravity=False, skin=0.1,
+                 leaf_size=16):
+        from ..smoothing import AdaptiveH, ConstantH
+        from . import codegen
+
+        if type(smoothing) not in (AdaptiveH, ConstantH):
+            raise codegen.NotCompilable(f"the smoothing policy {type(smoothing).__name__} "
+                                        "has no compiled form")
+        if not available():
+            raise codegen.NotCompilable("numba is not installed")
+        self.kernel, self.viscosity, self.smoothing, self.box = kernel, viscosity, smoothing, box
+        self.adaptive = type(smoothing) is AdaptiveH
+        self.skin = float(skin)
+        self.leaf_size = int(leaf_size)
+        self.n_threads = _apply_threads()
+        self.mod = codegen.generate(kernel, viscosity, gravity=gravity)
+        from . import neighbours
+        self._nb = neighbours
+        d = kernel.dim
+        if box is not None:
+            self.per = np.array(box.periodic, dtype=np.bool_)
+            self.L = np.array(box.length, dtype=float)
+        else:
+            self.per = np.zeros(d, dtype=np.bool_)
+            self.L = np.ones(d)
+        self.order = None
+        self.lists = None
+        self.rebuilds = 0
+        self.evaluations = 0
+        self._s = {}
+
+    # ---------------------------------------------------------------- lists
+    def _wrap(self, x):
+        if self.box is not None and self.per.any():
+            return self.box.wrap(x)
+        return x
+
+    def _check_radius(self, R, hs):
+        """Search radii capped below half the periodic box (minimum image)."""
+        if not self.per.any():
+            return R
+        half = 0.5 * float(self.L[self.per].min())
+        sup = float(self.kernel.support)
+        k = int(np.argmax(hs))
+        if sup * hs[k] >= half:
+            raise ParameterError(
+                f"kernel support {sup:g} x h = {sup * hs[k]:.4g} of particle "
+                f"{int(self.order[k])} reaches half the periodic box ({half:.4g}); "
+                "expected support x h < L/2: use a larger box or a smaller h")
+        return np.minimum(R, half * (1.0 - 1e-9))
+
+    def _build(self, xs, R, hs):
+        R = self._check_radius(R, hs)
+        self.lists = self._nb.build_lists(xs, R, self.per, self.L, self.leaf_size)
+        self.rebuilds += 1
+
+    def _prepare(self, x, h):
+        """Sorted positions and h, with valid lists; returns (xs, hs, disp)."""
+        x = self._wrap(np.asarray(x, dtype=float))
+        n = x.shape[0]
+        sup = float(self.kernel.support)
+        if self.order is not None and self.order.size == n:
+            xs = np.ascontiguousarray(x[self.order])
+            hs = np.ascontiguousarray(h[self.order], dtype=float)
+            disp = self._nb.max_displacement(xs, self.lists.x0, self.per, self.L)
+            need = sup * hs + 2.0 * disp
+            if np.all(need <= self.lists.R):
+                return xs, hs, disp
+        self.order = self._nb.morton_order(x, self.box)
+        xs = np.ascontiguousarray(x[self.order])
+        hs = np.ascontiguousarray(h[self.order], dtype=float)
+        self._build(xs, sup * hs * (1.0 + self.skin), hs)
+        return xs, hs, 0.0
+
+    # ---------------------------------------------------------------- passes
+    def density(self, x, m, h):
+        """Density and h: ``DensityResult`` with ``pairs=None`` (original order)."""
+        from ..smoothing import DensityResult
+
+        self.evaluations += 1
+        mod = self.mod
+        xs, hs, disp = self._prepare(x, np.asarray(h, dtype=float))
+        ms = np.ascontiguousarray(m[self.order], dtype=float)
+        n = ms.size
+        s = self.smoothing
+        sup = float(self.kernel.support)
+        if self.adaptive:
+            h0 = np.clip(hs, s.h_min, s.h_max)
+            h_out = np.empty(n)
+            rho = np.empty(n)
+            drho = np.empty(n)
+            active = np.zeros(n, dtype=np.bool_)
+            overflow = np.zeros(n, dtype=np.bool_)
+            for _ in range(s.max_iter):
+                L = self.lists
+                mod.density_adaptive(xs, ms, h0, L.offsets, L.nbr, L.R, disp, self.per,
+                                     self.L, float(s.eta), float(s.tol), int(s.max_iter),
+                                     float(s.h_min), float(s.h_max), h_out, rho, drho, active,
+                                     overflow)
+                if not overflow.any():
+                    break
+                # some h outgrew its list: widen those radii and solve again from there
+                h0 = h_out.copy()
+                R = np.maximum(self.lists.R, sup * h0 * (1.0 + self.skin))
+                self._build(xs, R, h0)
+                disp = 0.0
+            else:
+                raise ParameterError("adaptive h: the neighbour lists kept overflowing after "
+                                     f"{s.max_iter} rebuilds")
+            omega, failed_s = s.finish(ms, h_out, rho, drho, active, self.kernel.dim)
+            hs = h_out
+        else:
+            rho = np.empty(n)
+            mod.density_constant(xs, ms, hs, self.lists.offsets, self.lists.nbr, self.per,
+                                 self.L, rho)
+            omega = None
+            failed_s = np.zeros(0, dtype=np.int64)
+        self._s = {"xs": xs, "ms": ms, "hs": hs, "rho": rho, "omega": omega}
+        inv = self.order
+        out_rho = np.empty(n)
+        out_rho[inv] = rho
+        out_h = np.empty(n)
+        out_h[inv] = hs
+        out_omega = None
+        if omega is not None:
+            out_omega = np.empty(n)
+            out_omega[inv] = omega
+        failed = np.sort(inv[failed_s]) if failed_s.size else failed_s
+        return DensityResult(out_rho, out_h, out_omega, None, failed)
+
+    def forces(self, v, p, c, G=None):
+        """``(a, dudt, vsig, n_pairs)`` in original order, after :meth:`density`.
+
+        ``G`` (not None) adds the softening's grad-h term of self-gravity.
+        """
+        mod = self.mod
+        s = self._s
+        o = self.order
+        n = o.size
+        vs = np.ascontiguousarray(v[o], dtype=float)
+        ps = np.ascontiguousarray(p[o], dtype=float)
+        cs = np.ascontiguousarray(c[o], dtype=float)
+        L = self.lists
+        omega = s["omega"] if s["omega"] is not None else np.ones(0)
+        if G is not None and s["omega"] is not None:
+            zeta = np.empty(n)
+            mod.softening_zeta(s["xs"], s["ms"], s["hs"], s["rho"], L.offsets, L.nbr, self.per,
+                               self.L, zeta)
+        else:
+            zeta = np.zeros(0)
+        a = np.empty((n, self.kernel.dim))
+        du = np.empty(n)
+        vsig = np.empty(n)
+        nn = np.empty(n, dtype=np.int64)
+        mod.forces(s["xs"], vs, s["ms"], s["hs"], s["rho"], ps, cs, omega, zeta,
+                   float(G) if G is not None else 0.0, self.adaptive, L.offsets, L.nbr,
+                   self.per, self.L, a, du, vsig, nn)
+        out_a = np.empty_like(a)
+        out_a[o] = a
+        out_du = np.empty(n)
+        out_du[o] = du
+        out_vs = np.empty(n)
+        out_vs[o] = vsig
+        return out_a, out_du, out_vs, int(nn.sum()) // 2
+
+    def pairs(self):
+        """The interacting pairs (i < j, original indices) as :class:`sphkit.neighbours.Pairs`.
+
+        For components that need a pair list (a gravity solver with its own
+        grad-h correction); costs O(pairs) memory.
+        """
+        from ..neighbours import Pairs, _separation
+
+        L = self.lists
+        s = self._s
+        n = self.order.size
+        i = np.repeat(np.arange(n), np.diff(L.offsets))
+        j = L.nbr.astype(np.int64)
+        keep = i < j
+        i, j = self.order[i[keep]], self.order[j[keep]]
+        x = self._wrap(np.empty((n, self.kernel.dim)))
+        x[self.order] = s["xs"]
+        h = np.empty(n)
+        h[self.order] = s["hs"]
+        dx = _separation(x, i, j, self.box)
+        r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
+        sup = float(self.kernel.support)
+        reach = sup * (np.maximum(h[i], h[j]) if self.adaptive else 0.5 * (h[i] + h[j]))
+        k = r < reach
+        flip = i[k] > j[k]
+        a, b = np.where(flip, j[k], i[k]), np.where(flip, i[k], j[k])
+        dxk = dx[k]
+        dxk[flip] *= -1.0
+        return Pairs(a, b, dxk, r[k])
+
+    def describe(self) -> dict:
+        import numba
+        return {"class": "compiled", "numba": numba.__version__, "threads": self.n_threads,
+                "skin": self.skin, "leaf_size": self.leaf_size}
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the neighbour lists and sorted copies."""
+        total = self.lists.nbytes if self.lists is not None else 0
+        for v in self._s.values():
+            if isinstance(v, np.ndarray):
+                total += v.nbytes
+        return total

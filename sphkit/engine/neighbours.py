@@ -1,0 +1,281 @@
+r"""Compiled neighbour lists: a Morton-ordered leaf tree, gathered per particle.
+
+The engine's neighbour search, in 1, 2 and 3 dimensions, open or periodic,
+for smoothing lengths that vary by orders of magnitude.
+
+Method
+------
+1. Particles are sorted along a Morton (Z-order) curve of their quantised
+   positions (``63 // dim`` bits per axis). The engine then works on the
+   sorted copy, so that neighbours sit close in memory.
+2. Consecutive runs of ``leaf_size`` sorted particles form the leaves; an
+   implicit binary tree over the leaves (heap numbering, node 1 the root,
+   leaf ``k`` at node ``n_leaf2 + k``) carries per node the tight bounding
+   box of its particles and the largest search radius :math:`R_{max}` in it.
+3. Each leaf walks the tree and keeps the leaves whose box comes closer than
+   :math:`\max(R_{max}^{leaf}, R_{max}^{node})`; each of its particles then
+   tests the particles of those leaves and keeps ``j`` when
+   :math:`r_{ij} < \max(R_i, R_j)`, the symmetric criterion that lets
+   either particle of a pair see the other (grad-h schemes need it; the
+   constant-h pair-mean criterion is a subset).
+
+The result is a compact per-particle list (CSR: ``offsets`` of length N + 1
+and ``nbr`` in int32), memory O(N x neighbours), nothing per pair in
+floating point. Each list is in a fixed order that depends only on the
+positions and radii, never on the number of threads, so every sum over it
+is bit-identical for any thread count.
+
+Periodic axes use the minimum image; a search radius must then stay below
+half the box length (checked by the caller).
+
+Reuse (Verlet lists with a skin): a list built with radii :math:`R_i` at
+positions :math:`x^0` still holds every pair that is within
+:math:`\max(s h_i, s h_j)` now, as long as
+:math:`s h_i + 2 \max_k |x_k - x_k^0| \le R_i` for every particle
+(:func:`max_displacement` gives the maximum).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# numba.prange when compiled (see _compiled); the plain-Python fallback is serial
+prange = range
+
+__all__ = ["NeighbourLists", "build_lists", "morton_order", "max_displacement"]
+
+
+def _morton_keys(x, lo, scale, bits):
+    n, d = x.shape
+    keys = np.empty(n, dtype=np.int64)
+    top = (1 << bits) - 1
+    for i in prange(n):
+        key = 0
+        for k in range(d):
+            c = int((x[i, k] - lo[k]) * scale)
+            c = min(max(c, 0), top)
+            for b in range(bits):
+                key |= ((c >> b) & 1) << (d * b + (d - 1 - k))
+        keys[i] = key
+    return keys
+
+
+def _leaf_boxes(xs, R, leaf_size, nleaf, nl2):
+    n, d = xs.shape
+    nn = 2 * nl2
+    lo = np.full((nn, d), np.inf)
+    hi = np.full((nn, d), -np.inf)
+    rmax = np.zeros(nn)
+    for leaf in prange(nleaf):
+        node = nl2 + leaf
+        for i in range(leaf * leaf_size, min(n, (leaf + 1) * leaf_size)):
+            for k in range(d):
+                lo[node, k] = min(lo[node, k], xs[i, k])
+                hi[node, k] = max(hi[node, k], xs[i, k])
+            rmax[node] = max(rmax[node], R[i])
+    width = nl2 // 2
+    while width >= 1:
+        for nd in prange(width, 2 * width):
+            a = 2 * nd
+            b = a + 1
+            for k in range(d):
+                lo[nd, k] = min(lo[a, k], lo[b, k])
+                hi[nd, k] = max(hi[a, k], hi[b, k])
+            rmax[nd] = max(rmax[a], rmax[b])
+        width //= 2
+    return lo, hi, rmax
+
+
+def _gap(alo, ahi, blo, bhi, per, L):
+    """Per-axis gap between two intervals, minimum image on periodic axes."""
+    g = max(blo - ahi, alo - bhi, 0.0)
+    if per:
+        g = min(g, max(blo + L - ahi, alo - bhi - L, 0.0), max(blo - L - ahi, alo - bhi + L, 0.0))
+    return g
+
+
+def _candidates(leaf, lo, hi, rmax, nl2, per, L):
+    """Leaves whose box comes within max(R_leaf, R_node) of this leaf's box."""
+    d = lo.shape[1]
+    me = nl2 + leaf
+    cap = 64
+    out = np.empty(cap, dtype=np.int64)
+    cnt = 0
+    stack = np.empty(128, dtype=np.int64)
+    stack[0] = 1
+    sp = 1
+    ra = rmax[me]
+    while sp > 0:
+        sp -= 1
+        nd = stack[sp]
+        reach = max(ra, rmax[nd])
+        s = 0.0
+        for k in range(d):
+            g = _gap(lo[me, k], hi[me, k], lo[nd, k], hi[nd, k], per[k], L[k])
+            s += g * g
+        if not s < reach * reach:
+            continue
+        if nd >= nl2:
+            if cnt == cap:
+                cap *= 2
+                new = np.empty(cap, dtype=np.int64)
+                new[:cnt] = out[:cnt]
+                out = new
+            out[cnt] = nd - nl2
+            cnt += 1
+        else:
+            # right child first on the stack: leaves come out in sorted order
+            stack[sp] = 2 * nd + 1
+            stack[sp + 1] = 2 * nd
+            sp += 2
+    return out[:cnt]
+
+
+def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr, counts, fill):
+    n, d = xs.shape
+    for leaf in prange(nleaf):
+        cand = _candidates(leaf, lo, hi, rmax, nl2, per, L)
+        for i in range(leaf * leaf_size, min(n, (leaf + 1) * leaf_size)):
+            Ri = R[i]
+            c = 0
+            pos = offsets[i] if fill else 0
+            for ci in range(cand.shape[0]):
+                node = nl2 + cand[ci]
+                # skip a leaf whose box lies beyond reach of this particle
+                reach = max(Ri, rmax[node])
+                s = 0.0
+                for k in range(d):
+                    g = _gap(xs[i, k], xs[i, k], lo[node, k], hi[node, k], per[k], L[k])
+                    s += g * g
+                if not s < reach * reach:
+                    continue
+                j0 = cand[ci] * leaf_size
+                for j in range(j0, min(n, j0 + leaf_size)):
+                    if j == i:
+                        continue
+                    r2 = 0.0
+                    for k in range(d):
+                        dx = xs[i, k] - xs[j, k]
+                        if per[k]:
+                            dx -= L[k] * math.floor(dx / L[k] + 0.5)
+                        r2 += dx * dx
+                    Rij = max(Ri, R[j])
+                    if r2 < Rij * Rij:
+                        if fill:
+                            nbr[pos + c] = j
+                        c += 1
+            counts[i] = c
+
+
+def _max_displacement(x, x0, per, L):
+    n, d = x.shape
+    best = np.zeros(n)
+    for i in prange(n):
+        s = 0.0
+        for k in range(d):
+            dx = x[i, k] - x0[i, k]
+            if per[k]:
+                dx -= L[k] * math.floor(dx / L[k] + 0.5)
+            s += dx * dx
+        best[i] = s
+    return math.sqrt(best.max())
+
+
+_K = None
+
+
+def _compiled():
+    """numba versions of the loops, compiled once (cached on disk)."""
+    global _K, prange
+    if _K is None:
+        import types
+
+        import numba
+
+        prange = numba.prange
+        par = numba.njit(cache=True, parallel=True)
+        ser = numba.njit(cache=True)
+        global _gap, _candidates
+        _gap = ser(_gap)
+        _candidates = ser(_candidates)
+        _K = types.SimpleNamespace(keys=par(_morton_keys), boxes=par(_leaf_boxes),
+                                   leaf_pass=par(_leaf_pass), disp=par(_max_displacement))
+    return _K
+
+
+def morton_order(x, box=None):
+    """Permutation that sorts positions ``x`` (N, dim) along the Morton curve."""
+    k = _compiled()
+    n, d = x.shape
+    bits = 63 // d if d > 1 else 62
+    if box is not None:
+        lo = np.array(box.lo, dtype=float)
+        side = float(np.max(box.length))
+        lo = np.where(box.periodic, lo, x.min(axis=0))
+        side = max(side, float((x.max(axis=0) - lo).max()))
+    else:
+        lo = x.min(axis=0)
+        side = float((x.max(axis=0) - lo).max())
+    if not side > 0:
+        side = 1.0
+    scale = (1 << bits) / (side * (1.0 + 1e-12))
+    keys = k.keys(x, lo, scale, bits)
+    return np.argsort(keys, kind="stable")
+
+
+def max_displacement(x, x0, per, L) -> float:
+    """Largest (minimum-image) distance between ``x`` and ``x0``."""
+    if x.shape[0] == 0:
+        return 0.0
+    return float(_compiled().disp(x, x0, per, L))
+
+
+class NeighbourLists:
+    """Per-particle neighbour lists of sorted particles (CSR, int32)."""
+
+    __slots__ = ("offsets", "nbr", "R", "x0")
+
+    def __init__(self, offsets, nbr, R, x0):
+        self.offsets, self.nbr, self.R, self.x0 = offsets, nbr, R, x0
+
+    @property
+    def nbytes(self) -> int:
+        return self.offsets.nbytes + self.nbr.nbytes + self.R.nbytes + self.x0.nbytes
+
+    def __len__(self) -> int:
+        return self.nbr.size
+
+
+def build_lists(xs, R, per, L, leaf_size: int = 16) -> NeighbourLists:
+    """All ``j != i`` with ``r_ij < max(R_i, R_j)`` for sorted positions ``xs``.
+
+    Parameters
+    ----------
+    xs : (N, dim) array
+        Positions, already in Morton order (:func:`morton_order`) and inside
+        the box on periodic axes.
+    R : (N,) array
+        Search radius of each particle.
+    per : (dim,) bool array
+        Periodic axes.
+    L : (dim,) array
+        Box lengths (ignored on open axes).
+    """
+    k = _compiled()
+    n, d = xs.shape
+    R = np.ascontiguousarray(R, dtype=float)
+    nleaf = max(1, (n + leaf_size - 1) // leaf_size)
+    nl2 = 1
+    while nl2 < nleaf:
+        nl2 *= 2
+    lo, hi, rmax = k.boxes(xs, R, leaf_size, nleaf, nl2)
+    counts = np.zeros(n, dtype=np.int64)
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    dummy = np.zeros(0, dtype=np.int32)
+    k.leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, dummy, counts,
+                False)
+    np.cumsum(counts, out=offsets[1:])
+    nbr = np.empty(int(offsets[-1]), dtype=np.int32)
+    k.leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr, counts, True)
+    return NeighbourLists(offsets, nbr, R, xs.copy())
