@@ -25,6 +25,12 @@ from .smoothing import AdaptiveH, ConstantH, SmoothingLength
 from .timestep import CFL, EnergyCriterion, ForceCriterion, TimestepPolicy
 from .viscosity import MonaghanViscosity, Viscosity
 
+
+def set_threads(n):
+    """Threads of the compiled loops (``None``: every core); see :mod:`sphkit.engine`."""
+    from .engine import set_threads as _set
+    _set(n)
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -35,6 +41,6 @@ __all__ = [
     "ProgressBar", "QuinticSpline", "RK4", "Recorder", "RunReport", "Scenario",
     "ScenarioNotFound", "Simulation", "SmoothingLength", "SnapshotObserver", "SolveIVP",
     "SphkitError", "Tait", "TimestepCollapse", "TimestepPolicy", "Viscosity", "WendlandC2",
-    "WendlandC4", "find_pairs", "get_integrator", "get_kernel", "get_scenario", "registry",
+    "WendlandC4", "find_pairs", "get_integrator", "get_kernel", "get_scenario", "registry", "set_threads",
     "__version__",
 ]

@@ -213,6 +213,7 @@ class CompiledEngine:
             drho = np.empty(n)
             active = np.zeros(n, dtype=np.bool_)
             overflow = np.zeros(n, dtype=np.bool_)
+            widened = False
             for _ in range(s.max_iter):
                 L = self.lists
                 mod.density_adaptive(xs, ms, h0, L.offsets, L.nbr, L.R, disp, self.per,
@@ -223,12 +224,19 @@ class CompiledEngine:
                     break
                 # some h outgrew its list: widen those radii and solve again from there
                 h0 = h_out.copy()
-                R = np.maximum(self.lists.R, sup * h0 * (1.0 + self.skin))
+                # an h that overflowed is usually still growing: give it room
+                grow = np.where(overflow, 1.5, 1.0 + self.skin)
+                R = np.maximum(self.lists.R, sup * h0 * grow)
                 self._build(xs, R, h0)
                 disp = 0.0
+                widened = True
             else:
                 raise ParameterError("adaptive h: the neighbour lists kept overflowing after "
                                      f"{s.max_iter} rebuilds")
+            if widened:
+                # radii widened along the way (from a poor guess of h): fit the
+                # lists to the solved h, so that later steps scan no excess
+                self._build(xs, sup * h_out * (1.0 + self.skin), h_out)
             omega, failed_s = s.finish(ms, h_out, rho, drho, active, self.kernel.dim)
             hs = h_out
         else:

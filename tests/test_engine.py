@@ -1,0 +1,319 @@
+"""The compiled engine (sphkit.engine) against the numpy reference path.
+
+Every comparison builds the same Simulation twice, ``engine="numpy"`` and
+``engine="compiled"``, on random particle sets with fixed seeds (printed),
+and compares one right-hand side. Adaptive-h cases use ``tol = 1e-10``:
+Newton's method then stops at round-off on both paths, so that they agree
+to round-off (at the default tol = 1e-5 the two paths may stop one
+iteration apart, and h then differs by up to ~1e-10 relative, within the
+solve's own tolerance).
+"""
+from __future__ import annotations
+
+import logging
+import math
+from typing import ClassVar
+
+import attrs
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from sphkit import (KERNELS, AdaptiveH, ConstantH, CubicSpline, IdealGas, Kernel,  # noqa: E402
+                    Leapfrog, MonaghanViscosity, ParameterError, Particles, Simulation)
+from sphkit.engine import CompiledEngine, set_threads  # noqa: E402
+from sphkit.engine.codegen import NotCompilable, scalar_source  # noqa: E402
+from sphkit.neighbours import Box  # noqa: E402
+
+RTOL = 1e-12
+
+
+def random_particles(dim, n, seed, h_spread=0.3):
+    rng = np.random.default_rng(seed)
+    print(f"random_particles(dim={dim}, n={n}, seed={seed})")
+    x = rng.random((n, dim))
+    m = np.full(n, 1.0 / n) * (1 + 0.3 * rng.random(n))
+    v = 0.3 * rng.normal(size=(n, dim))
+    u = 1 + 0.2 * rng.random(n)
+    h = 1.25 * (1.0 / n) ** (1.0 / dim) * (1 + h_spread * rng.random(n))
+    return Particles(x=x, v=v, m=m, u=u, h=h)
+
+
+def evaluate(particles, engine, kernel=None, adaptive=True, viscosity=True, box=None,
+             gravity=None):
+    kernel = kernel or CubicSpline(particles.dim)
+    sim = Simulation(particles=particles, kernel=kernel, eos=IdealGas(1.4),
+                     viscosity=MonaghanViscosity() if viscosity else None, gravity=gravity,
+                     smoothing=AdaptiveH(tol=1e-10) if adaptive else ConstantH(), box=box,
+                     engine=engine)
+    a, du = sim.derivatives(sim.particles.x, sim.particles.v, sim.particles.u, 0.0)
+    d = sim.last
+    return sim, {"a": a.copy(), "dudt": du.copy(), "rho": d.rho.copy(), "h": d.h.copy(),
+                 "vsig": d.vsig.copy(), "n_pairs": d.n_pairs}
+
+
+def assert_same(ref, got, rtol=RTOL):
+    assert ref["n_pairs"] == got["n_pairs"]
+    for k in ("a", "dudt", "rho", "h", "vsig"):
+        scale = np.max(np.abs(ref[k]))
+        err = np.max(np.abs(ref[k] - got[k])) / scale
+        print(f"  {k}: max relative difference {err:.2e}")
+        assert err <= rtol, (k, err)
+
+
+CASES = [(dim, per, ad, visc) for dim in (1, 2, 3) for per in (False, True)
+         for ad in (False, True) for visc in (False, True)]
+
+
+@pytest.mark.parametrize("dim,periodic,adaptive,viscosity", CASES)
+def test_compiled_equals_reference(dim, periodic, adaptive, viscosity):
+    n = {1: 300, 2: 600, 3: 1500}[dim]
+    seed = 100 * dim + 10 * periodic + 2 * adaptive + viscosity
+    p = random_particles(dim, n, seed)
+    box = Box([0.0] * dim, [1.0] * dim) if periodic else None
+    _, ref = evaluate(p, "numpy", adaptive=adaptive, viscosity=viscosity, box=box)
+    sim, got = evaluate(p, "compiled", adaptive=adaptive, viscosity=viscosity, box=box)
+    assert sim.describe()["engine"]["class"] == "compiled"
+    assert_same(ref, got)
+
+
+@pytest.mark.parametrize("name", sorted(KERNELS))
+@pytest.mark.parametrize("dim", [1, 3])
+def test_every_registered_kernel_compiles_and_agrees(name, dim):
+    """The engine compiles each kernel from its own f/df (no per-kernel engine code)."""
+    p = random_particles(dim, 400 if dim == 1 else 1200, seed=7 + dim)
+    kernel = KERNELS[name](dim=dim)
+    _, ref = evaluate(p, "numpy", kernel=kernel)
+    _, got = evaluate(p, "compiled", kernel=kernel)
+    assert_same(ref, got)
+
+
+def test_gravity_gradh_fused_in_the_force_loop_agrees():
+    """Self-gravity with adaptive h: the engine's fused softening grad-h term equals
+    the numpy gradh_correction (numpy direct sum on both sides)."""
+    from sphkit.gravity import DirectGravity
+
+    rng = np.random.default_rng(11)
+    print("seed 11")
+    n = 1200
+    x = rng.normal(size=(n, 3)) * 0.3
+    p = Particles(x=x, v=0.1 * rng.normal(size=(n, 3)), m=np.full(n, 1.0 / n),
+                  u=np.full(n, 0.05), h=np.full(n, 0.08))
+    g = DirectGravity(engine="numpy")
+    _, ref = evaluate(p, "numpy", gravity=g)
+    _, got = evaluate(p, "compiled", gravity=g)
+    _, off = evaluate(p, "compiled", gravity=None)
+    assert_same(ref, got)
+    # the check can fail: the grad-h and gravity terms are really there
+    assert np.max(np.abs(ref["a"] - off["a"])) > 1e-3 * np.max(np.abs(ref["a"]))
+
+
+def test_compiled_direct_gravity_equals_numpy_and_conserves():
+    from sphkit.gravity import DirectGravity
+
+    rng = np.random.default_rng(5)
+    print("seed 5")
+    n = 1500
+    x = rng.normal(size=(n, 3))
+    m = rng.random(n) + 0.5
+    h = 0.05 + 0.2 * rng.random(n)
+    a0, p0 = DirectGravity(engine="numpy").accelerations(x, m, h)
+    a1, p1 = DirectGravity(engine="compiled").accelerations(x, m, h)
+    assert np.max(np.abs(a1 - a0)) / np.max(np.abs(a0)) < RTOL
+    assert np.max(np.abs(p1 - p0)) / np.max(np.abs(p0)) < RTOL
+    f = m[:, None] * a1
+    assert np.linalg.norm(f.sum(axis=0)) / np.abs(f).sum() < 1e-15
+    torque = np.cross(x, f)
+    assert np.linalg.norm(torque.sum(axis=0)) / np.abs(torque).sum() < 1e-15
+
+
+def test_momentum_and_energy_rate_to_round_off():
+    """Pairwise antisymmetric forces: total momentum rate zero to round-off; the
+    grad-h scheme without viscosity conserves energy exactly in continuous time:
+    sum m (v.a + du/dt) = 0 to round-off."""
+    p = random_particles(3, 3000, seed=21)
+    sim, got = evaluate(p, "compiled", viscosity=False)
+    m, v = p.m, p.v
+    f = m[:, None] * got["a"]
+    mom = np.linalg.norm(f.sum(axis=0)) / np.abs(f).sum()
+    power = np.sum(m * (np.einsum("ij,ij->i", v, got["a"]) + got["dudt"]))
+    scale = np.sum(m * (np.abs(np.einsum("ij,ij->i", v, got["a"])) + np.abs(got["dudt"])))
+    print(f"momentum {mom:.2e}, energy rate {power / scale:.2e}")
+    assert mom < 1e-14
+    assert abs(power) / scale < 1e-13
+    torque = np.cross(p.x, f)
+    assert np.linalg.norm(torque.sum(axis=0)) / np.abs(torque).sum() < 1e-14
+
+
+def _short_run(threads):
+    set_threads(threads)
+    try:
+        p = random_particles(3, 2000, seed=31)
+        sim = Simulation(particles=p, kernel=CubicSpline(3), eos=IdealGas(5 / 3),
+                         viscosity=MonaghanViscosity(), smoothing=AdaptiveH(),
+                         integrator=Leapfrog(), engine="compiled")
+        sim.run(t_end=0.1)
+        assert sim.describe()["engine"]["threads"] == (threads or sim._engine.n_threads)
+        return sim.steps, sim.particles.x.copy(), sim.particles.v.copy(), sim.particles.u.copy()
+    finally:
+        set_threads(None)
+
+
+def test_results_bit_identical_for_any_thread_count():
+    import numba
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one core: nothing to compare")
+    one = _short_run(1)
+    many = _short_run(numba.config.NUMBA_NUM_THREADS)
+    assert one[0] == many[0] and one[0] >= 3
+    for a, b in zip(one[1:], many[1:]):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_lists_are_reused_within_the_skin_and_rebuilt_beyond_it():
+    p = random_particles(3, 2000, seed=41, h_spread=0.0)
+    sim, ref = evaluate(p, "compiled")
+    eng = sim._engine
+    r0 = eng.rebuilds
+    x0, v, u = sim.get_state()
+    h = sim.last.h
+    spacing = (1.0 / 2000) ** (1 / 3)
+    rng = np.random.default_rng(42)
+    # a small move stays inside the skin: the lists are reused ...
+    x1 = x0 + 1e-3 * spacing * rng.standard_normal(x0.shape)
+    sim.particles.h = h
+    a1, _ = sim.derivatives(x1, v, u, 0.0)
+    assert eng.rebuilds == r0
+    # ... and the result is still exact
+    ref_sim = Simulation(particles=Particles(x=x1, v=v, m=p.m, u=u, h=h), kernel=CubicSpline(3),
+                         eos=IdealGas(1.4), viscosity=MonaghanViscosity(),
+                         smoothing=AdaptiveH(tol=1e-10), engine="numpy")
+    a_ref, _ = ref_sim.derivatives(x1, v, u, 0.0)
+    assert np.max(np.abs(a1 - a_ref)) / np.max(np.abs(a_ref)) < RTOL
+    # a move of half a spacing does not: the lists are rebuilt
+    x2 = x0 + 0.5 * spacing * rng.standard_normal(x0.shape)
+    sim.derivatives(x2, v, u, 0.0)
+    assert eng.rebuilds > r0
+
+
+def test_h_outgrowing_its_list_is_re_searched():
+    """Start with h at a third of the solution: the solve overflows the lists,
+    which are widened and searched again; the answer still equals the reference."""
+    p = random_particles(3, 1500, seed=51, h_spread=0.0)
+    p.h = p.h / 3.0
+    _, ref = evaluate(p, "numpy")
+    sim, got = evaluate(p, "compiled")
+    assert sim._engine.rebuilds >= 2
+    assert_same(ref, got)
+
+
+def test_periodic_support_beyond_half_the_box_is_refused():
+    p = random_particles(3, 1000, seed=61)
+    p.h = np.full(p.n, 0.3)
+    with pytest.raises(ParameterError, match="half the periodic box"):
+        evaluate(p, "compiled", adaptive=False, box=Box([0, 0, 0], [1, 1, 1]))
+
+
+# ----------------------------------------------------------------------
+# user components: compiled from their own definitions, or a notice
+# ----------------------------------------------------------------------
+@attrs.define(frozen=True)
+class WendlandC6(Kernel):
+    """docs/subclassing.md's worked kernel, verbatim (numpy style: np.clip, np.asarray)."""
+
+    name: ClassVar[str] = ""
+    support: ClassVar[float] = 2.0
+
+    def sigma(self):
+        return (55 / 64, 39 / (14 * math.pi), 1365 / (512 * math.pi))[self.dim - 1]
+
+    def f(self, q):
+        s = np.clip(np.asarray(q, dtype=float) / 2.0, 0.0, 1.0)
+        if self.dim == 1:
+            return (1 - s)**7 * (1 + 7 * s + 19 * s**2 + 21 * s**3)
+        return (1 - s)**8 * (1 + 8 * s + 25 * s**2 + 32 * s**3)
+
+    def df(self, q):  # df/dq = (1/2) df/ds
+        s = np.clip(np.asarray(q, dtype=float) / 2.0, 0.0, 1.0)
+        if self.dim == 1:
+            return 0.5 * (-6 * s * (1 - s)**6 * (3 + 18 * s + 35 * s**2))
+        return 0.5 * (-22 * s * (1 - s)**7 * (1 + 7 * s + 16 * s**2))
+
+
+@pytest.mark.parametrize("dim", [1, 3])
+def test_user_kernel_in_numpy_style_runs_compiled(dim):
+    p = random_particles(dim, 400 if dim == 1 else 1500, seed=71 + dim)
+    _, ref = evaluate(p, "numpy", kernel=WendlandC6(dim))
+    sim, got = evaluate(p, "compiled", kernel=WendlandC6(dim))
+    assert sim.describe()["engine"]["class"] == "compiled"
+    assert_same(ref, got)
+
+
+_TABLE = np.array([1.0, 0.5, 0.0])   # a module-level array: numba cannot take it as a constant
+
+
+@attrs.define(frozen=True)
+class TabulatedCubic(CubicSpline):
+    """A cubic spline whose f goes through a lookup the engine cannot translate."""
+
+    name: ClassVar[str] = ""
+
+    def f(self, q):
+        return super().f(q) * _TABLE[0]
+
+
+def test_uncompilable_kernel_falls_back_to_numpy_with_a_notice(caplog):
+    p = random_particles(3, 1200, seed=81)
+    _, ref = evaluate(p, "numpy", kernel=TabulatedCubic(3))
+    with caplog.at_level(logging.WARNING, logger="sphkit.engine"):
+        sim, got = evaluate(p, "auto", kernel=TabulatedCubic(3))
+    note = sim.describe()["engine"]
+    print(note)
+    assert note["class"] == "numpy"
+    assert "TabulatedCubic.f" in note["reason"]
+    notices = [r.getMessage() for r in caplog.records if r.name == "sphkit.engine"]
+    assert len(notices) == 1 and "using the numpy path" in notices[0]
+    assert "\n" not in notices[0]
+    assert_same(ref, got, rtol=0.0)     # it is the numpy path
+    with pytest.raises(ParameterError, match="engine='compiled'.*TabulatedCubic"):
+        evaluate(p, "compiled", kernel=TabulatedCubic(3))
+
+
+def test_translation_rewrites_array_idioms_and_refuses_the_rest():
+    src = scalar_source(WendlandC6.f, WendlandC6(3), "k_f")
+    assert "np.clip" not in src and "asarray" not in src and "np.minimum(np.maximum(" in src
+    assert "self" not in src
+
+    ns = {}
+    exec("def f(self, q):\n    return q * self.table\n", {"np": np}, ns)
+    with pytest.raises(NotCompilable, match="cannot be read"):
+        scalar_source(ns["f"], CubicSpline(3), "k_f")
+
+
+def test_auto_keeps_small_scenes_on_numpy_without_importing_numba_code():
+    p = random_particles(1, 200, seed=91)
+    sim, _ = evaluate(p, "auto")
+    note = sim.describe()["engine"]
+    assert note["class"] == "numpy" and "fewer than" in note["reason"]
+
+
+def test_engine_name_is_checked():
+    with pytest.raises(ParameterError, match="did you mean 'compiled'"):
+        Simulation(particles=random_particles(1, 10, seed=1), kernel=CubicSpline(1),
+                   eos=IdealGas(1.4), engine="compild")
+    with pytest.raises(ParameterError, match="threads"):
+        set_threads(0)
+
+
+def test_engine_holds_no_float_pair_arrays():
+    """Memory: the lists are int32, one entry per directed neighbour, nothing per
+    pair in floating point beyond that."""
+    p = random_particles(3, 3000, seed=95)
+    sim, got = evaluate(p, "compiled")
+    eng = sim._engine
+    assert eng.lists.nbr.dtype == np.int32
+    assert eng.lists.nbr.size < 1.6 * 2 * got["n_pairs"]   # skin overhead bounded
+    per_particle = eng.nbytes / p.n
+    print(f"engine memory {per_particle:.0f} B per particle")
+    assert per_particle < 8 * (eng.lists.nbr.size / p.n) + 200
