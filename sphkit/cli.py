@@ -20,8 +20,13 @@ def _parse_sets(items):
     return out
 
 
-def run_scenario(name, overrides=None, out=None, progress=True, figures=True, stream=None):
+def run_scenario(name, overrides=None, out=None, progress=True, figures=True, stream=None,
+                 engine=None, threads=None):
     """Resolve, build and run a scenario; write its outputs; return ``(report, out_dir)``.
+
+    ``engine`` (``"auto"``, ``"numpy"``, ``"compiled"``; default: the
+    scenario's choice) sets :attr:`Simulation.engine`; ``threads`` the
+    compiled loops' thread count (:func:`sphkit.set_threads`).
 
     Writes, in ``out`` (default ``sphkit-output/NAME``): one VTU per output
     time plus ``snapshot.pvd``, ``run.json`` (resolved parameters, components,
@@ -34,11 +39,16 @@ def run_scenario(name, overrides=None, out=None, progress=True, figures=True, st
     from .observers import ProgressBar, Recorder, SnapshotObserver
     from .scenarios import get_scenario
 
+    if threads is not None:
+        from .engine import set_threads
+        set_threads(threads)
     scenario = get_scenario(name)
     params = scenario.resolve(overrides or {})
     out_dir = Path(out) if out else Path("sphkit-output") / name
     out_dir.mkdir(parents=True, exist_ok=True)
     sim = scenario.build(params)
+    if engine is not None:
+        sim.engine = engine
     write_json(out_dir / "run.json", {"scenario": name, "sphkit_version": __version__,
                                       "parameters": params, "components": sim.describe(),
                                       "n_particles": sim.particles.n,
@@ -60,6 +70,16 @@ def run_scenario(name, overrides=None, out=None, progress=True, figures=True, st
     if figures:
         scenario.figures(recorder, params, out_dir)
     return report, out_dir
+
+
+def _threads_arg(text):
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number >= 1")
+    return n
 
 
 def _log_to_stderr():
@@ -90,6 +110,12 @@ def main(argv=None) -> int:
     rn.add_argument("--out", help="output directory (default sphkit-output/NAME)")
     rn.add_argument("--no-progress", action="store_true", help="no progress bar")
     rn.add_argument("--no-figures", action="store_true", help="skip the figures")
+    rn.add_argument("--engine", choices=("auto", "numpy", "compiled"), default=None,
+                    help="right-hand side: numpy reference path or the compiled engine "
+                         "(default auto: compiled from a few hundred particles up)")
+    rn.add_argument("--threads", type=_threads_arg, default=None, metavar="N",
+                    help="threads of the compiled loops (default: SPHKIT_THREADS or every "
+                         "core); results do not depend on it")
     args = ap.parse_args(argv)
     _log_to_stderr()
     try:
@@ -122,7 +148,8 @@ def main(argv=None) -> int:
             return 0
         report, out_dir = run_scenario(args.name, _parse_sets(args.sets), args.out,
                                        progress=not args.no_progress,
-                                       figures=not args.no_figures)
+                                       figures=not args.no_figures, engine=args.engine,
+                                       threads=args.threads)
         print(report.table())
         print(f"outputs in {out_dir}/ (open snapshot.pvd in ParaView)")
         return 0

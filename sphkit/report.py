@@ -55,6 +55,8 @@ class RunReport:
     conserved: list = attrs.field(factory=list)
     energy_drift: float = 0.0
     momentum_drift: float = 0.0
+    #: relative drift of total angular momentum (3D, no fixed particles), else NaN
+    angular_momentum_drift: float = float("nan")
     components: dict = attrs.field(factory=dict)
     counters: dict = attrs.field(factory=dict)
     status: str = "ok"
@@ -93,8 +95,19 @@ class RunReport:
                                       self.energy_drift else "n/a (moving wall particles)")
             + ", momentum "
             + (f"{self.momentum_drift:.3e}" if self.momentum_drift == self.momentum_drift
-               else "n/a (fixed wall particles)") + " (relative, max over outputs)",
+               else "n/a (fixed wall particles)")
+            + (f", angular momentum {self.angular_momentum_drift:.3e}"
+               if self.angular_momentum_drift == self.angular_momentum_drift else "")
+            + " (relative, max over outputs)",
         ]
+        eng = self.components.get("engine")
+        if eng:
+            if eng.get("class") == "compiled":
+                txt = (f"compiled (numba {eng.get('numba')}, {eng.get('threads')} thread"
+                       f"{'s' if eng.get('threads') != 1 else ''})")
+            else:
+                txt = f"numpy ({eng.get('reason', '')})"
+            lines.insert(2, f"  engine     {txt}")
         for k, v in self.counters.items():
             lines.append(f"  {k:<10} {v}")
         if self.errors:

@@ -27,9 +27,9 @@ __all__ = ["Simulation", "Derived", "ENGINES"]
 ENGINES = ("auto", "numpy", "compiled")
 
 
-def _engine_threshold():
+def _engine_threshold(dim):
     from .engine import COMPILED_ABOVE
-    return COMPILED_ABOVE
+    return COMPILED_ABOVE[dim]
 
 
 def _default_gradh(gravity) -> bool:
@@ -282,8 +282,9 @@ class Simulation:
         note = {"class": "numpy"}
         if self.engine == "numpy":
             note["reason"] = "engine='numpy'"
-        elif self.engine == "auto" and self.particles.n < _engine_threshold():
-            note["reason"] = f"auto: fewer than {_engine_threshold()} particles"
+        elif self.engine == "auto" and self.particles.n < _engine_threshold(self.particles.dim):
+            note["reason"] = (f"auto: fewer than {_engine_threshold(self.particles.dim)} "
+                              f"particles in {self.particles.dim}D")
         else:
             from .engine import CompiledEngine
             from .engine.codegen import NotCompilable
@@ -367,7 +368,9 @@ class Simulation:
                "E_tot": ekin + eth + epot, "momentum": mom.tolist(),
                "momentum_scale": float(np.sum(p.m * np.linalg.norm(p.v, axis=1)))}
         if p.dim == 3:
-            out["angular_momentum"] = np.cross(p.x, p.m[:, None] * p.v).sum(axis=0).tolist()
+            ell = np.cross(p.x, p.m[:, None] * p.v)
+            out["angular_momentum"] = ell.sum(axis=0).tolist()
+            out["angular_momentum_scale"] = float(np.linalg.norm(ell, axis=1).sum())
         return out
 
     def output_fields(self) -> dict:
@@ -472,6 +475,11 @@ class Simulation:
             scale_p = max([r["momentum_scale"] for r in report.conserved] + [1e-300])
             dp = np.linalg.norm(np.subtract(c["momentum"], c0["momentum"]))
             report.momentum_drift = max(report.momentum_drift, float(dp / scale_p))
+        if "angular_momentum" in c and not self.particles.fixed.any():
+            scale_l = max([r["angular_momentum_scale"] for r in report.conserved] + [1e-300])
+            dl = np.linalg.norm(np.subtract(c["angular_momentum"], c0["angular_momentum"]))
+            prev, now = report.angular_momentum_drift, float(dl / scale_l)
+            report.angular_momentum_drift = now if prev != prev else max(prev, now)
         err = self.errors_now()
         if err is not None:
             report.errors.append(err)
@@ -487,6 +495,8 @@ class Simulation:
             report.counters["h_failures"] = self._h_failures
         if self._fixed_over > 0:
             report.counters["fixed_dt/policy_dt"] = round(self._fixed_over, 3)
+        if self._engine is not None:
+            report.counters["neighbour_list_builds"] = self._engine.rebuilds
         for ob in self._observers:
             ob.finish(self, report)
 

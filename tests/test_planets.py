@@ -399,3 +399,11 @@ def test_planet_scenario_from_a_table(tmp_path):
     assert Lz > 0
     rep = sim.run(0.2)
     assert rep.status == "ok"
+
+
+def test_gravity_help_states_the_real_auto_threshold():
+    """The planets' `gravity` help text quotes sphkit.gravity.DIRECT_BELOW (not imported there)."""
+    from sphkit.gravity import DIRECT_BELOW
+    from sphkit_planets import PlanetScenario
+
+    assert f"below {DIRECT_BELOW} particles" in PlanetScenario.params["gravity"].help

@@ -43,8 +43,11 @@ def _common(**over):
         "cache": Param(True, "", "keep relaxed planets on disk and reuse them"),
         "cache_dir": Param("", "", "cache directory ('' = $SPHKIT_CACHE/planets or "
                            "~/.cache/sphkit/planets)"),
-        "gravity": Param("auto", "", "self-gravity solver (auto: direct below 4000 "
-                         "particles, else tree)", choices=("auto", "direct", "tree")),
+        # the number is sphkit.gravity.DIRECT_BELOW (a test keeps them equal; not
+        # imported here, so that listing scenarios loads no gravity code)
+        "gravity": Param("auto", "", "self-gravity solver (auto: the exact direct sum "
+                         "below 2500 particles, the measured crossover, else the tree)",
+                         choices=("auto", "direct", "tree")),
         "eta": Param(1.2, "", "h = eta (m/rho)^(1/3)"),
         "cfl": Param(0.3, "", "Courant number"),
         "alpha": Param(1.0, "", "Monaghan viscosity alpha"),

@@ -35,9 +35,12 @@ from ..errors import ParameterError
 
 __all__ = ["CompiledEngine", "set_threads", "threads", "available", "COMPILED_ABOVE"]
 
-#: ``engine="auto"`` compiles from this many particles up; below it, importing
-#: numba and loading the cached loops (about 0.5 s) costs more than it saves
-COMPILED_ABOVE = 1000
+#: ``engine="auto"`` compiles from this many particles up, per dimension. Below
+#: it, importing numba and loading the cached loops (about 0.5 s; a first,
+#: cold compile about 10 s) costs more than the loops save in a typical run:
+#: the numpy path takes ~1 ms per 1D step at 400 particles, while a 3D step
+#: at 600 particles costs ~30 ms there against ~1 ms compiled.
+COMPILED_ABOVE = {1: 1000, 2: 200, 3: 200}
 
 _log = logging.getLogger("sphkit.engine")
 _threads_wanted: int | None = None
@@ -113,6 +116,9 @@ class CompiledEngine:
         while ``support * h + 2 * max displacement`` stays inside it.
     leaf_size : int
         Particles per leaf of the neighbour tree.
+    resort_every : int
+        A rebuild keeps the previous Morton order (and searches in one pass,
+        sized by the previous counts) this many times before sorting again.
 
     Raises
     ------
@@ -121,7 +127,7 @@ class CompiledEngine:
     """
 
     def __init__(self, kernel, viscosity, smoothing, box=None, gravity=False, skin=0.1,
-                 leaf_size=16):
+                 leaf_size=16, resort_every=8):
         from ..smoothing import AdaptiveH, ConstantH
         from . import codegen
 
@@ -148,6 +154,8 @@ class CompiledEngine:
         self.order = None
         self.lists = None
         self.rebuilds = 0
+        self.resort_every = int(resort_every)
+        self._since_sort = 0
         self.evaluations = 0
         self._s = {}
 
@@ -171,9 +179,13 @@ class CompiledEngine:
                 "expected support x h < L/2: use a larger box or a smaller h")
         return np.minimum(R, half * (1.0 - 1e-9))
 
-    def _build(self, xs, R, hs):
+    def _build(self, xs, R, hs, same_order=False):
         R = self._check_radius(R, hs)
-        self.lists = self._nb.build_lists(xs, R, self.per, self.L, self.leaf_size)
+        guess = None
+        if same_order and self.lists is not None:
+            # the previous counts in the same order bound the new ones closely
+            guess = (np.diff(self.lists.offsets) * 1.25).astype(np.int64) + 8
+        self.lists = self._nb.build_lists(xs, R, self.per, self.L, self.leaf_size, guess)
         self.rebuilds += 1
 
     def _prepare(self, x, h):
@@ -188,6 +200,13 @@ class CompiledEngine:
             need = sup * hs + 2.0 * disp
             if np.all(need <= self.lists.R):
                 return xs, hs, disp
+            if self._since_sort < self.resort_every:
+                # particles moved beyond the skin: search again in the same order
+                # (still nearly Morton-sorted), which lets one pass do the search
+                self._since_sort += 1
+                self._build(xs, sup * hs * (1.0 + self.skin), hs, same_order=True)
+                return xs, hs, 0.0
+        self._since_sort = 0
         self.order = self._nb.morton_order(x, self.box)
         xs = np.ascontiguousarray(x[self.order])
         hs = np.ascontiguousarray(h[self.order], dtype=float)
@@ -227,7 +246,7 @@ class CompiledEngine:
                 # an h that overflowed is usually still growing: give it room
                 grow = np.where(overflow, 1.5, 1.0 + self.skin)
                 R = np.maximum(self.lists.R, sup * h0 * grow)
-                self._build(xs, R, h0)
+                self._build(xs, R, h0, same_order=True)
                 disp = 0.0
                 widened = True
             else:
@@ -236,7 +255,7 @@ class CompiledEngine:
             if widened:
                 # radii widened along the way (from a poor guess of h): fit the
                 # lists to the solved h, so that later steps scan no excess
-                self._build(xs, sup * h_out * (1.0 + self.skin), h_out)
+                self._build(xs, sup * h_out * (1.0 + self.skin), h_out, same_order=True)
             omega, failed_s = s.finish(ms, h_out, rho, drho, active, self.kernel.dim)
             hs = h_out
         else:

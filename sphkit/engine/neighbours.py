@@ -140,6 +140,7 @@ def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
             Ri = R[i]
             c = 0
             pos = offsets[i] if fill else 0
+            room = offsets[i + 1] - offsets[i] if fill else 0
             for ci in range(cand.shape[0]):
                 node = nl2 + cand[ci]
                 # skip a leaf whose box lies beyond reach of this particle
@@ -162,10 +163,19 @@ def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
                         r2 += dx * dx
                     Rij = max(Ri, R[j])
                     if r2 < Rij * Rij:
-                        if fill:
+                        if fill and c < room:
                             nbr[pos + c] = j
                         c += 1
             counts[i] = c
+
+
+def _compact(cap_offsets, nbr_cap, offsets, nbr):
+    n = offsets.shape[0] - 1
+    for i in prange(n):
+        a = cap_offsets[i]
+        b = offsets[i]
+        for k in range(offsets[i + 1] - b):
+            nbr[b + k] = nbr_cap[a + k]
 
 
 def _max_displacement(x, x0, per, L):
@@ -200,7 +210,8 @@ def _compiled():
         _gap = ser(_gap)
         _candidates = ser(_candidates)
         _K = types.SimpleNamespace(keys=par(_morton_keys), boxes=par(_leaf_boxes),
-                                   leaf_pass=par(_leaf_pass), disp=par(_max_displacement))
+                                   leaf_pass=par(_leaf_pass), disp=par(_max_displacement),
+                                   compact=par(_compact))
     return _K
 
 
@@ -247,8 +258,13 @@ class NeighbourLists:
         return self.nbr.size
 
 
-def build_lists(xs, R, per, L, leaf_size: int = 16) -> NeighbourLists:
+def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None) -> NeighbourLists:
     """All ``j != i`` with ``r_ij < max(R_i, R_j)`` for sorted positions ``xs``.
+
+    With ``guess`` (an upper estimate of each particle's count, e.g. from the
+    previous build in the same order) the search runs once into that room
+    and is compacted; only if some particle does not fit is it run again,
+    counting first. Without it, one pass counts and a second fills.
 
     Parameters
     ----------
@@ -272,6 +288,17 @@ def build_lists(xs, R, per, L, leaf_size: int = 16) -> NeighbourLists:
     lo, hi, rmax = k.boxes(xs, R, leaf_size, nleaf, nl2)
     counts = np.zeros(n, dtype=np.int64)
     offsets = np.zeros(n + 1, dtype=np.int64)
+    if guess is not None and guess.shape[0] == n:
+        cap = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(guess, out=cap[1:])
+        room = np.empty(int(cap[-1]), dtype=np.int32)
+        k.leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, cap, room, counts, True)
+        if np.all(counts <= guess):
+            np.cumsum(counts, out=offsets[1:])
+            nbr = np.empty(int(offsets[-1]), dtype=np.int32)
+            k.compact(cap, room, offsets, nbr)
+            return NeighbourLists(offsets, nbr, R, xs.copy())
+        del room
     dummy = np.zeros(0, dtype=np.int32)
     k.leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, dummy, counts,
                 False)

@@ -26,7 +26,10 @@ pair_softening = _jit(types.FunctionType(_soft.pair_softening.__code__, globals(
                                          "pair_softening"))
 
 
-@numba.njit(cache=True, parallel=True)
+# reassociation and FMA contraction let the j-sum vectorise (1.5x measured); no
+# finite-math assumptions. Each target's sum is still one fixed sequence of
+# operations, so results do not depend on the thread count.
+@numba.njit(cache=True, parallel=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
 def direct_sum(xs, ms, hs):
     """Per unit G: acceleration (N, 3) and potential (N,) over all pairs j != i.
 
