@@ -198,3 +198,30 @@ def test_failing_run_keeps_finished_snapshots(tmp_path):
         assert np.isfinite(meshio.read(out / f).point_data["density"]).all()
     assert not (out / "snapshot_0002.vtu").exists()
     assert (out / "run.json").exists()
+
+
+def test_engine_and_threads_options(tmp_path, capsys):
+    """`--engine compiled --threads 1` runs the compiled loops on one thread, says so in
+    the printed report and in run.json, and gives the numpy run's answer."""
+    pytest.importorskip("numba")
+    out_c, out_n = tmp_path / "c", tmp_path / "n"
+    args = ["run", "shock-tube", "--set", "n_outputs=1", "--no-progress", "--no-figures"]
+    assert main(args + ["--engine", "compiled", "--threads", "1", "--out", str(out_c)]) == 0
+    text = capsys.readouterr().out
+    assert "engine     compiled (numba" in text and "1 thread)" in text
+    assert main(args + ["--engine", "numpy", "--out", str(out_n)]) == 0
+    assert "engine     numpy (engine='numpy')" in capsys.readouterr().out
+    run_c = json.loads((out_c / "run.json").read_text())
+    assert run_c["components"]["engine"]["class"] == "compiled"
+    assert run_c["components"]["engine"]["threads"] == 1
+    rc = json.loads((out_c / "report.json").read_text())["errors"][-1]
+    rn = json.loads((out_n / "report.json").read_text())["errors"][-1]
+    for k in ("rho", "p", "v", "u"):
+        assert abs(rc[k] - rn[k]) <= 1e-12 * rn[k]
+    sphkit.set_threads(None)
+
+
+def test_threads_option_is_checked(capsys):
+    with pytest.raises(SystemExit):
+        main(["run", "shock-tube", "--threads", "0"])
+    assert "expected a whole number >= 1" in capsys.readouterr().err

@@ -149,7 +149,7 @@ def test_momentum_and_energy_rate_to_round_off():
 def _short_run(threads):
     set_threads(threads)
     try:
-        p = random_particles(3, 2000, seed=31)
+        p = random_particles(3, 3000, seed=31)
         sim = Simulation(particles=p, kernel=CubicSpline(3), eos=IdealGas(5 / 3),
                          viscosity=MonaghanViscosity(), smoothing=AdaptiveH(),
                          integrator=Leapfrog(), engine="compiled")

@@ -42,6 +42,10 @@ __all__ = ["CompiledEngine", "set_threads", "threads", "available", "COMPILED_AB
 #: at 600 particles costs ~30 ms there against ~1 ms compiled.
 COMPILED_ABOVE = {1: 1000, 2: 200, 3: 200}
 
+#: scenes whose neighbour lists hold fewer entries than this run the loops on one
+#: thread (~0.5 ms of work per pass, where waking the pool costs as much)
+SERIAL_BELOW = 50_000
+
 _log = logging.getLogger("sphkit.engine")
 _threads_wanted: int | None = None
 
@@ -116,6 +120,9 @@ class CompiledEngine:
         while ``support * h + 2 * max displacement`` stays inside it.
     leaf_size : int
         Particles per leaf of the neighbour tree.
+    serial_below : int
+        Lists with fewer entries than this run on one thread (the pool's
+        wake-up costs more than the work); results are the same either way.
     resort_every : int
         A rebuild keeps the previous Morton order (and searches in one pass,
         sized by the previous counts) this many times before sorting again.
@@ -127,7 +134,7 @@ class CompiledEngine:
     """
 
     def __init__(self, kernel, viscosity, smoothing, box=None, gravity=False, skin=0.1,
-                 leaf_size=16, resort_every=8):
+                 leaf_size=16, resort_every=8, serial_below=SERIAL_BELOW):
         from ..smoothing import AdaptiveH, ConstantH
         from . import codegen
 
@@ -155,6 +162,7 @@ class CompiledEngine:
         self.lists = None
         self.rebuilds = 0
         self.resort_every = int(resort_every)
+        self.serial_below = int(serial_below)
         self._since_sort = 0
         self.evaluations = 0
         self._s = {}
@@ -214,8 +222,41 @@ class CompiledEngine:
         return xs, hs, 0.0
 
     # ---------------------------------------------------------------- passes
+    def _serial(self, n):
+        """Below ``serial_below`` neighbour-list entries the loops run on one thread:
+        waking the thread pool costs more than it saves there (same results)."""
+        import numba
+        work = len(self.lists) if self.lists is not None else 50 * n
+        if work < self.serial_below and numba.get_num_threads() > 1:
+            numba.set_num_threads(1)
+            return True
+        return False
+
+    def _restore(self, was):
+        if was:
+            import numba
+            numba.set_num_threads(self.n_threads)
+
     def density(self, x, m, h):
         """Density and h: ``DensityResult`` with ``pairs=None`` (original order)."""
+        was = self._serial(np.shape(m)[0])
+        try:
+            return self._density(x, m, h)
+        finally:
+            self._restore(was)
+
+    def forces(self, v, p, c, G=None):
+        """``(a, dudt, vsig, n_pairs)`` in original order, after :meth:`density`.
+
+        ``G`` (not None) adds the softening's grad-h term of self-gravity.
+        """
+        was = self._serial(np.shape(p)[0])
+        try:
+            return self._forces(v, p, c, G)
+        finally:
+            self._restore(was)
+
+    def _density(self, x, m, h):
         from ..smoothing import DensityResult
 
         self.evaluations += 1
@@ -277,11 +318,7 @@ class CompiledEngine:
         failed = np.sort(inv[failed_s]) if failed_s.size else failed_s
         return DensityResult(out_rho, out_h, out_omega, None, failed)
 
-    def forces(self, v, p, c, G=None):
-        """``(a, dudt, vsig, n_pairs)`` in original order, after :meth:`density`.
-
-        ``G`` (not None) adds the softening's grad-h term of self-gravity.
-        """
+    def _forces(self, v, p, c, G):
         mod = self.mod
         s = self._s
         o = self.order

@@ -26,7 +26,7 @@ is therefore compiled when it is written in the same style as the built-in
 components, and never silently wrong when it is not.
 
 The generated module is named by a hash of its source, in
-``$SPHKIT_CACHE_DIR/engine`` (default ``~/.cache/sphkit/engine``), so a
+``$SPHKIT_CACHE/engine`` (default ``~/.cache/sphkit/engine``), so a
 change to a component or to the engine gives a new module and a stale
 numba cache is never used.
 """
@@ -56,7 +56,7 @@ class NotCompilable(Exception):
 
 def cache_dir() -> Path:
     """Where generated engine modules (and numba's cache of them) live."""
-    root = os.environ.get("SPHKIT_CACHE_DIR")
+    root = os.environ.get("SPHKIT_CACHE")
     base = Path(root) if root else Path.home() / ".cache" / "sphkit"
     return base / "engine"
 
@@ -259,7 +259,7 @@ def generate(kernel, viscosity=None, gravity: bool = False):
             os.replace(tmp, path)
     except OSError as e:
         raise NotCompilable(f"cannot write the generated engine module to {d} ({e}); "
-                            "set SPHKIT_CACHE_DIR to a writable folder") from None
+                            "set SPHKIT_CACHE to a writable folder") from None
     name = f"sphkit_engine_{key}"
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)

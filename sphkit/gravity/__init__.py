@@ -144,7 +144,7 @@ class Gravity(abc.ABC):
 #: below this many particles ``choose_gravity(method="auto")`` picks the direct
 #: sum. Measured on the compiled versions (threaded direct sum against the
 #: threaded tree at the default theta, 2-core machine, one evaluation each;
-#: ``python benchmarks/bench_gravity.py --crossover``): the direct sum is
+#: ``python benchmarks/bench_gravity.py --quick``): the direct sum is
 #: faster up to N ~ 2000 (0.012 s against 0.014 s at 2000), the tree from
 #: N ~ 3000 (0.028 s against 0.045 s at 4000). Below the threshold the sum is
 #: exact and conserves momentum and angular momentum to round-off.

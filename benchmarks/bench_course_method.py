@@ -1,0 +1,203 @@
+"""The default shock tube: sphkit against the course report's O(N^2) method, same run.
+
+Usage::
+
+    python benchmarks/bench_course_method.py              # all three baselines, 3 reps of sphkit
+    python benchmarks/bench_course_method.py --no-loops   # skip the pure-Python loop (~30 s)
+
+The course report integrated its tube by brute force: every particle
+against every other, each right-hand side. This script runs that method on
+exactly the particles of ``sphkit run shock-tube`` (320 + 80 moving,
+40 fixed buffers, h = 0.015, cubic spline, Monaghan viscosity with
+alpha = beta = 1 and eps = 0.01, ideal gas gamma = 1.4, RK4 with dt = 0.005
+for 40 steps to t = 0.2), with the same equations as sphkit's constant-h
+scheme (summation density with the self term, symmetric pressure and
+viscous terms, du/dt from p_i/rho_i^2 + Pi/2), in two forms:
+
+* ``python loops``: a double loop over all pairs in plain Python, as a
+  from-scratch script is usually written;
+* ``numpy N x N``: the same all-pairs sums as N x N arrays (vectorised,
+  still O(N^2) work and memory).
+
+and times sphkit's scenario on both of its paths (``engine="numpy"``, the
+default for this size, and ``engine="compiled"``, caches warm). Run time
+is the integration alone (set-up excluded) for every row; the table gives
+each method's time, its ratio to sphkit's default run, and the largest
+difference of the final density from sphkit's, which shows that every row
+computed the same tube.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "plugins"))
+
+from sphkit import Simulation, get_scenario  # noqa: E402
+
+GAMMA, ALPHA, BETA, EPS = 1.4, 1.0, 1.0, 0.01
+
+
+def w_dw(r, h):
+    """Cubic spline in 1D (Liu & Liu form): W and dW/dr, scalars."""
+    q = r / h
+    if q < 1.0:
+        return (2.0 / 3.0 - q * q + 0.5 * q ** 3) / h, (-2.0 * q + 1.5 * q * q) / (h * h)
+    if q < 2.0:
+        return (2.0 - q) ** 3 / 6.0 / h, -0.5 * (2.0 - q) ** 2 / (h * h)
+    return 0.0, 0.0
+
+
+def rhs_loops(x, v, u, m, h, fixed):
+    n = len(x)
+    rho = [m[i] * w_dw(0.0, h)[0] for i in range(n)]
+    for i in range(n):
+        for j in range(i + 1, n):
+            w, _ = w_dw(abs(x[i] - x[j]), h)
+            rho[i] += m[j] * w
+            rho[j] += m[i] * w
+    p = [(GAMMA - 1.0) * rho[i] * u[i] for i in range(n)]
+    c = [math.sqrt(GAMMA * (GAMMA - 1.0) * max(u[i], 0.0)) for i in range(n)]
+    a = [0.0] * n
+    du = [0.0] * n
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = x[i] - x[j]
+            r = abs(dx)
+            if r >= 2.0 * h:
+                continue
+            _, g = w_dw(r, h)
+            e = dx / r if r > 0 else 0.0
+            vr = (v[i] - v[j]) * dx
+            mu = min(h * vr / (dx * dx + EPS * h * h), 0.0)
+            cij = 0.5 * (c[i] + c[j])
+            pi = (-ALPHA * cij * mu + BETA * mu * mu) / (0.5 * (rho[i] + rho[j]))
+            Ai, Aj = p[i] / rho[i] ** 2, p[j] / rho[j] ** 2
+            F = (Ai + Aj + pi) * g
+            a[i] -= m[j] * F * e
+            a[j] += m[i] * F * e
+            ve = (v[i] - v[j]) * e
+            du[i] += m[j] * (Ai + 0.5 * pi) * g * ve
+            du[j] += m[i] * (Aj + 0.5 * pi) * g * ve
+    for i in range(n):
+        if fixed[i]:
+            a[i] = du[i] = 0.0
+    return a, du, rho
+
+
+def rhs_numpy(x, v, u, m, h, fixed):
+    dx = x[:, None] - x[None, :]
+    r = np.abs(dx)
+    q = r / h
+    w = np.where(q < 1, (2 / 3 - q * q + 0.5 * q ** 3) / h,
+                 np.where(q < 2, (2 - np.minimum(q, 2)) ** 3 / 6 / h, 0.0))
+    g = np.where(q < 1, (-2 * q + 1.5 * q * q) / h ** 2,
+                 np.where(q < 2, -0.5 * (2 - np.minimum(q, 2)) ** 2 / h ** 2, 0.0))
+    rho = w @ m
+    p = (GAMMA - 1) * rho * u
+    c = np.sqrt(GAMMA * (GAMMA - 1) * np.maximum(u, 0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = np.where(r > 0, dx / r, 0.0)
+    vij = v[:, None] - v[None, :]
+    mu = np.minimum(h * vij * dx / (dx * dx + EPS * h * h), 0.0)
+    cij = 0.5 * (c[:, None] + c[None, :])
+    pi = (-ALPHA * cij * mu + BETA * mu * mu) / (0.5 * (rho[:, None] + rho[None, :]))
+    A = p / rho ** 2
+    F = (A[:, None] + A[None, :] + pi) * g
+    a = -(F * e) @ m
+    du = ((A[:, None] + 0.5 * pi) * g * vij * e) @ m
+    a[fixed] = 0.0
+    du[fixed] = 0.0
+    return a, du, rho
+
+
+def rk4(rhs, x, v, u, m, h, fixed, dt, steps, lists):
+    conv = (lambda a: list(map(float, a))) if lists else np.asarray
+    x, v, u = conv(x), conv(v), conv(u)
+
+    def f(x, v, u):
+        a, du, rho = rhs(x, v, u, m, h, fixed)
+        return np.asarray(v, float), np.asarray(a, float), np.asarray(du, float), rho
+
+    X, V, U = (np.asarray(z, float) for z in (x, v, u))
+    for _ in range(steps):
+        k1 = f(conv(X), conv(V), conv(U))
+        s2 = (X + 0.5 * dt * k1[0], V + 0.5 * dt * k1[1], U + 0.5 * dt * k1[2])
+        k2 = f(*(conv(z) for z in s2))
+        s3 = (X + 0.5 * dt * k2[0], V + 0.5 * dt * k2[1], U + 0.5 * dt * k2[2])
+        k3 = f(*(conv(z) for z in s3))
+        s4 = (X + dt * k3[0], V + dt * k3[1], U + dt * k3[2])
+        k4 = f(*(conv(z) for z in s4))
+        X = X + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        V = V + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        U = U + dt / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+    rho = np.asarray(rhs(conv(X), conv(V), conv(U), m, h, fixed)[2], float)
+    return X, rho
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--no-loops", action="store_true", help="skip the pure-Python loop")
+    ap.add_argument("--reps", type=int, default=3, help="best of this many sphkit runs")
+    args = ap.parse_args(argv)
+
+    sc = get_scenario("shock-tube")
+    params = sc.resolve({})
+    base = sc.build(params)
+    p0 = base.particles
+    x, v, u, m = p0.x[:, 0].copy(), p0.v[:, 0].copy(), p0.u.copy(), p0.m.copy()
+    h = float(p0.h[0])
+    assert np.all(p0.h == h)
+    fixed = p0.fixed.copy()
+    dt, steps = params["dt"], int(round(params["t_end"] / params["dt"]))
+
+    def sphkit_run(engine):
+        best, rho = np.inf, None
+        for _ in range(args.reps):
+            sim = Simulation(particles=p0, kernel=base.kernel, eos=base.eos,
+                             viscosity=base.viscosity, integrator=base.integrator,
+                             smoothing=base.smoothing, timestep=base.timestep, engine=engine)
+            rep = sim.run(params["t_end"])
+            best = min(best, rep.wall_time)
+            rho = sim.particles.rho.copy()
+        return best, rho, rep.rhs_evals
+
+    # the compiled engine's cache is warmed by one untimed run
+    Simulation(particles=p0, kernel=base.kernel, eos=base.eos, viscosity=base.viscosity,
+               integrator=base.integrator, engine="compiled").run(dt)
+    rows = []
+    t_np, rho_ref, evals = sphkit_run("numpy")
+    rows.append(("sphkit, engine numpy (default)", t_np, rho_ref))
+    t_c, rho_c, _ = sphkit_run("compiled")
+    rows.append(("sphkit, engine compiled", t_c, rho_c))
+    t0 = time.perf_counter()
+    _, rho = rk4(rhs_numpy, x, v, u, m, h, fixed, dt, steps, lists=False)
+    rows.append(("course method, numpy N x N", time.perf_counter() - t0, rho))
+    if not args.no_loops:
+        t0 = time.perf_counter()
+        _, rho = rk4(rhs_loops, x, v, u, m, h, fixed, dt, steps, lists=True)
+        rows.append(("course method, python loops", time.perf_counter() - t0, rho))
+
+    import numba
+    print("# bench_course_method: `sphkit run shock-tube` against the O(N^2) method")
+    print(f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, "
+          f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}, {time.strftime('%Y-%m-%d %H:%M')}")
+    print(f"N = {p0.n} ({int(fixed.sum())} fixed), RK4 dt = {dt}, {steps} steps, "
+          f"{evals} rhs evaluations by sphkit\n")
+    print("| method | run s | time / sphkit default | max abs diff of final rho vs sphkit |")
+    print("|---|---:|---:|---:|")
+    for name, t, rho in rows:
+        print(f"| {name} | {t:.4g} | {t / t_np:.3g} | {np.max(np.abs(rho - rho_ref)):.2e} |")
+
+
+if __name__ == "__main__":
+    main()
