@@ -317,3 +317,29 @@ def test_engine_holds_no_float_pair_arrays():
     per_particle = eng.nbytes / p.n
     print(f"engine memory {per_particle:.0f} B per particle")
     assert per_particle < 8 * (eng.lists.nbr.size / p.n) + 200
+
+
+def test_gravity_bit_identical_for_any_thread_count():
+    """The compiled direct sum and the tree walk: one fixed sum per target."""
+    import numba
+    from sphkit.gravity import DirectGravity
+    from sphkit.gravity.tree import TreeGravity
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one core: nothing to compare")
+    rng = np.random.default_rng(97)
+    print("seed 97")
+    n = 4000
+    x, m, h = rng.normal(size=(n, 3)), rng.random(n) + 0.5, 0.05 + 0.1 * rng.random(n)
+    out = {}
+    for k in (1, numba.config.NUMBA_NUM_THREADS):
+        set_threads(k)
+        try:
+            out[k] = [g.accelerations(x, m, h) for g in (DirectGravity(engine="compiled"),
+                                                          TreeGravity())]
+        finally:
+            set_threads(None)
+    (d1, t1), (d2, t2) = out.values()
+    for a, b in ((d1, d2), (t1, t2)):
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
