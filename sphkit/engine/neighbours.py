@@ -95,7 +95,7 @@ def _gap(alo, ahi, blo, bhi, per, L):
     return g
 
 
-def _candidates(leaf, lo, hi, rmax, nl2, per, L):
+def _candidates(leaf, lo, hi, rmax, nl2, per, L, open3):
     """Leaves whose box comes within max(R_leaf, R_node) of this leaf's box."""
     d = lo.shape[1]
     me = nl2 + leaf
@@ -111,9 +111,14 @@ def _candidates(leaf, lo, hi, rmax, nl2, per, L):
         nd = stack[sp]
         reach = max(ra, rmax[nd])
         s = 0.0
-        for k in range(d):
-            g = _gap(lo[me, k], hi[me, k], lo[nd, k], hi[nd, k], per[k], L[k])
-            s += g * g
+        if open3:
+            for k in range(3):
+                g = max(lo[nd, k] - hi[me, k], lo[me, k] - hi[nd, k], 0.0)
+                s += g * g
+        else:
+            for k in range(d):
+                g = _gap(lo[me, k], hi[me, k], lo[nd, k], hi[nd, k], per[k], L[k])
+                s += g * g
         if not s < reach * reach:
             continue
         if nd >= nl2:
@@ -134,8 +139,9 @@ def _candidates(leaf, lo, hi, rmax, nl2, per, L):
 
 def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr, counts, fill):
     n, d = xs.shape
+    open3 = d == 3 and not (per[0] or per[1] or per[2])
     for leaf in prange(nleaf):
-        cand = _candidates(leaf, lo, hi, rmax, nl2, per, L)
+        cand = _candidates(leaf, lo, hi, rmax, nl2, per, L, open3)
         for i in range(leaf * leaf_size, min(n, (leaf + 1) * leaf_size)):
             Ri = R[i]
             c = 0
@@ -146,13 +152,35 @@ def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
                 # skip a leaf whose box lies beyond reach of this particle
                 reach = max(Ri, rmax[node])
                 s = 0.0
-                for k in range(d):
-                    g = _gap(xs[i, k], xs[i, k], lo[node, k], hi[node, k], per[k], L[k])
-                    s += g * g
+                if open3:
+                    for k in range(3):
+                        g = max(lo[node, k] - xs[i, k], xs[i, k] - hi[node, k], 0.0)
+                        s += g * g
+                else:
+                    for k in range(d):
+                        g = _gap(xs[i, k], xs[i, k], lo[node, k], hi[node, k], per[k], L[k])
+                        s += g * g
                 if not s < reach * reach:
                     continue
                 j0 = cand[ci] * leaf_size
-                for j in range(j0, min(n, j0 + leaf_size)):
+                j1 = min(n, j0 + leaf_size)
+                if open3:
+                    # the common case, unrolled: open box in 3D
+                    x0 = xs[i, 0]
+                    x1 = xs[i, 1]
+                    x2 = xs[i, 2]
+                    for j in range(j0, j1):
+                        d0 = x0 - xs[j, 0]
+                        d1 = x1 - xs[j, 1]
+                        d2 = x2 - xs[j, 2]
+                        r2 = d0 * d0 + d1 * d1 + d2 * d2
+                        Rij = max(Ri, R[j])
+                        if r2 < Rij * Rij and j != i:
+                            if fill and c < room:
+                                nbr[pos + c] = j
+                            c += 1
+                    continue
+                for j in range(j0, j1):
                     if j == i:
                         continue
                     r2 = 0.0
