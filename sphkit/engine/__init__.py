@@ -114,7 +114,8 @@ class CompiledEngine:
     smoothing : ConstantH or AdaptiveH
     box : Box or None
     gravity : bool
-        Compile the softening's grad-h pass too (scenes with self-gravity).
+        Whether the scene has self-gravity (the softening's grad-h pass is
+        then compiled on its first call).
     skin : float
         Lists are built with radius ``support * h * (1 + skin)`` and reused
         while ``support * h + 2 * max displacement`` stays inside it.
@@ -148,7 +149,7 @@ class CompiledEngine:
         self.skin = float(skin)
         self.leaf_size = int(leaf_size)
         self.n_threads = _apply_threads()
-        self.mod = codegen.generate(kernel, viscosity, gravity=gravity)
+        self.mod = codegen.generate(kernel, viscosity)
         from . import neighbours
         self._nb = neighbours
         d = kernel.dim

@@ -190,14 +190,26 @@ def forces(xs, vs, ms, hs, rho, p, c, omega, zeta, G, adaptive, offsets, nbr, pe
     """
     n = ms.shape[0]
     with_zeta = zeta.shape[0] == n
+    # per-particle factors, computed once rather than once per pair: the
+    # pressure term A = p/(Omega rho^2), Z = zeta/Omega, and the kernel
+    # gradient's normalisation sigma/h^(d+1) with 1/h (no power or division
+    # per pair; both sides of a pair read the same numbers)
+    A = np.empty(n)
+    Z = np.zeros(n)
+    gn = np.empty(n)
+    ih = np.empty(n)
+    for i in prange(n):
+        A[i] = p[i] / (rho[i] * rho[i])
+        if adaptive:
+            A[i] = A[i] / omega[i]
+            if with_zeta:
+                Z[i] = zeta[i] / omega[i]
+        gn[i] = K_SIGMA / hs[i]**(DIM + 1)
+        ih[i] = 1.0 / hs[i]
     for i in prange(n):
         hi = hs[i]
-        Ai = p[i] / (rho[i] * rho[i])
-        Zi = 0.0
-        if adaptive:
-            Ai = Ai / omega[i]
-            if with_zeta:
-                Zi = zeta[i] / omega[i]
+        Ai = A[i]
+        Zi = Z[i]
         dx = np.empty(DIM)
         acc = np.zeros(DIM)
         du = 0.0
@@ -217,11 +229,10 @@ def forces(xs, vs, ms, hs, rho, p, c, omega, zeta, G, adaptive, offsets, nbr, pe
             nn += 1
             r = math.sqrt(r2)
             rsafe = r if r > 0 else 1.0
-            Aj = p[j] / (rho[j] * rho[j])
+            Aj = A[j]
             if adaptive:
-                Aj = Aj / omega[j]
-                gi = dw_dr(r, hi)
-                gj = dw_dr(r, hj)
+                gi = gn[i] * k_df(r * ih[i])
+                gj = gn[j] * k_df(r * ih[j])
                 g = 0.5 * (gi + gj)
             else:
                 g = dw_dr(r, hij)
@@ -238,7 +249,7 @@ def forces(xs, vs, ms, hs, rho, p, c, omega, zeta, G, adaptive, offsets, nbr, pe
                 vsp = cij
             F = Ai * gi + Aj * gj + visc * g
             if with_zeta:
-                F += 0.5 * G * (Zi * gi + (zeta[j] / omega[j]) * gj)
+                F += 0.5 * G * (Zi * gi + Z[j] * gj)
             fm = ms[j] * F / rsafe
             for k in range(DIM):
                 acc[k] -= fm * dx[k]

@@ -201,7 +201,7 @@ def scalar_source(method, instance, name: str, prefix: str = "", helpers=None) -
     return "\n".join(lines + [ast.unparse(fn)])
 
 
-def _component_block(kernel, viscosity, gravity: bool) -> str:
+def _component_block(kernel, viscosity) -> str:
     parts = [f"DIM = {int(kernel.dim)}",
              f"K_SIGMA = {float(kernel.sigma())!r}",
              f"K_SUPPORT = {float(kernel.support)!r}",
@@ -212,11 +212,25 @@ def _component_block(kernel, viscosity, gravity: bool) -> str:
     if viscosity is not None:
         parts.append(scalar_source(type(viscosity).pi, viscosity, "visc_pi", "visc_", helpers))
     parts.extend(s for s in helpers.values() if s)
-    if gravity:
-        from ..gravity import softening
-        for f in (softening._inner, softening._outer, softening.pair_softening):
-            parts.append(textwrap.dedent(inspect.getsource(f)))
+    parts.append(_softening_source())
     return "\n\n\n".join(parts)
+
+
+def _softening_source() -> str:
+    """The softening's scalar functions, read from sphkit/gravity/softening.py as text.
+
+    Read, not imported, so that a scene without gravity imports no gravity
+    code; included in every generated module (compiled only when a scene
+    with gravity calls them), so that scenes with and without gravity share
+    one module and one compilation.
+    """
+    path = Path(__file__).resolve().parents[1] / "gravity" / "softening.py"
+    src = path.read_text()
+    tree = ast.parse(src)
+    want = ("_inner", "_outer", "pair_softening")
+    found = {n.name: ast.get_source_segment(src, n) for n in tree.body
+             if isinstance(n, ast.FunctionDef) and n.name in want}
+    return "\n\n\n".join(found[n] for n in want)
 
 
 def _template() -> tuple[str, str]:
@@ -229,13 +243,13 @@ def _template() -> tuple[str, str]:
 _MODULES: dict = {}
 
 
-def generate(kernel, viscosity=None, gravity: bool = False):
+def generate(kernel, viscosity=None):
     """The compiled loop module for this kernel and viscosity (cached).
 
     Returns a module whose functions (see :data:`sphkit.engine._loops.COMPILE`)
     are numba dispatchers. Raises :class:`NotCompilable` with the reason.
     """
-    block = _component_block(kernel, viscosity, gravity)
+    block = _component_block(kernel, viscosity)
     head, tail = _template()
     names = [n for n in _defined_functions(block)]
     footer = ["", "", "# ---- compilation (generated) ----", "import numba as _numba",
@@ -254,6 +268,11 @@ def generate(kernel, viscosity=None, gravity: bool = False):
     try:
         d.mkdir(parents=True, exist_ok=True)
         if not path.exists() or path.read_text() != src:
+            import logging
+            logging.getLogger("sphkit.engine").info(
+                "compiling the engine for %s%s (once per installation and component set; "
+                "about 15-30 s on 2 cores, then cached in %s)", type(kernel).__name__,
+                f" + {type(viscosity).__name__}" if viscosity is not None else "", d)
             tmp = path.with_suffix(f".tmp{os.getpid()}")
             tmp.write_text(src)
             os.replace(tmp, path)

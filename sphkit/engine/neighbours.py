@@ -237,9 +237,12 @@ def _compiled():
         global _gap, _candidates
         _gap = ser(_gap)
         _candidates = ser(_candidates)
-        _K = types.SimpleNamespace(keys=par(_morton_keys), boxes=par(_leaf_boxes),
-                                   leaf_pass=par(_leaf_pass), disp=par(_max_displacement),
-                                   compact=par(_compact))
+        # only the search itself is parallel: the O(N) helpers run serially,
+        # which costs milliseconds at 10^6 particles and saves seconds of
+        # compilation on a cold cache (parallel loops compile slowly)
+        _K = types.SimpleNamespace(keys=ser(_morton_keys), boxes=ser(_leaf_boxes),
+                                   leaf_pass=par(_leaf_pass), disp=ser(_max_displacement),
+                                   compact=ser(_compact))
     return _K
 
 

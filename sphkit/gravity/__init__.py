@@ -143,11 +143,12 @@ class Gravity(abc.ABC):
 # ----------------------------------------------------------------------
 #: below this many particles ``choose_gravity(method="auto")`` picks the direct
 #: sum. Measured on the compiled versions (threaded direct sum against the
-#: threaded tree at the default theta, 2-core machine, one evaluation each;
-#: ``python benchmarks/bench_gravity.py --quick``): the direct sum is
-#: faster up to N ~ 2000 (0.012 s against 0.014 s at 2000), the tree from
-#: N ~ 3000 (0.028 s against 0.045 s at 4000). Below the threshold the sum is
-#: exact and conserves momentum and angular momentum to round-off.
+#: threaded tree at the default theta, n = 1 polytrope, 2-core machine;
+#: ``python benchmarks/bench_gravity.py --sizes 1000 2000 3000 4000 6000``):
+#: 0.014 s against 0.019 s at N = 2000, 0.029 against 0.028 at 3000, 0.072
+#: against 0.043 at 4000; the fitted crossover is N ~ 2400 (wall) to 2700
+#: (CPU). Below it the sum is also exact and conserves momentum and angular
+#: momentum to round-off.
 DIRECT_BELOW = 2500
 
 
