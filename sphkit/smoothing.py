@@ -79,79 +79,10 @@ class AdaptiveH(SmoothingLength):
     ``h_max`` without neighbours, keep the bounded h, are listed in
     ``DensityResult.failed`` and counted in the run report.
 
-    Parameters
-    ----------
-    eta : float
-        :math:`h = \eta (m/\rho)^{1/d}`; 1.2 gives about 58 neighbours in 3D
-        with the cubic spline.
-    tol : float
-        Relative tolerance on h.
-    max_iter : int
-        Iteration cap.
-    h_min, h_max : float
-        Bounds on h (absolute; defaults 0 and inf).
-    slack : float
-        Neighbours are searched within ``slack`` times the current h, so that
-        h may grow by that factor before a new search is needed.
-    """
-
-    adaptive: ClassVar[bool] = True
-    eta: float = attrs.field(default=1.2, validator=_positive)
-    tol: float = attrs.field(default=1e-5, validator=_positive)
-    max_iter: int = attrs.field(default=30, validator=_positive)
-    h_min: float = 0.0
-    h_max: float = np.inf
-    slack: float = 1.05
-
-    def _sums(self, kernel, pairs, m, h, n):
-        i, j, r = pairs.i, pairs.j, pairs.r
-        wi, dhi = kernel.w_and_dw_dh(r, h[i])   # j as seen by i (zero beyond 2 h_i)
-        wj, dhj = kernel.w_and_dw_dh(r, h[j])
-        w0, dh0 = kernel.w_and_dw_dh(np.zeros(n), h)
-        rho = m * w0 + pair_sum(n, pairs, m[j] * wi, m[i] * wj)
-        drho = m * dh0 + pair_sum(n, pairs, m[j] * dhi, m[i] * dhj)
-        return rho, drho
-
-    def density(self, kernel, x, m, h, box=None) -> DensityResult:
-        """Density (and h) at positions ``x`` with masses ``m`` and current ``h``."""
-
-
-@attrs.define(frozen=True)
-class ConstantH(SmoothingLength):
-    r"""Fixed h per particle; density by summation with the pair-mean h.
-
-    :math:`\rho_i = \sum_j m_j W(r_{ij}, (h_i + h_j)/2)` (self term included).
-    """
-
-    adaptive: ClassVar[bool] = False
-
-    def density(self, kernel, x, m, h, box=None) -> DensityResult:
-        pairs = find_pairs(x, h, kernel.support, box, symmetric="mean")
-        return DensityResult(density_sum(kernel, pairs, m, h), h, None, pairs)
-
-
-def _positive(instance, attribute, value):
-    if not value > 0:
-        raise ParameterError(f"{type(instance).__name__}.{attribute.name} = {value!r}; "
-                             "expected > 0")
-
-
-@attrs.define(frozen=True)
-class AdaptiveH(SmoothingLength):
-    r"""h and density solved together (Springel & Hernquist 2002; Price 2012).
-
-    Each particle satisfies :math:`h_i = \eta (m_i/\rho_i)^{1/d}` with
-    :math:`\rho_i = \sum_j m_j W(r_{ij}, h_i)`; the root of
-    :math:`f(h) = \rho_{sum}(h) - m (\eta/h)^d` is found by Newton-Raphson
-    inside a bracket (bisection whenever Newton would leave it), at most
-    ``max_iter`` iterations, within ``[h_min, h_max]``. The grad-h factor
-
-    .. math:: \Omega_i = 1 + \frac{h_i}{d\,\rho_i}\sum_j m_j \frac{\partial W_{ij}(h_i)}{\partial h_i}
-
-    enters the forces (:func:`sphkit.hydro.hydro_forces`) so that energy is
-    conserved. Particles whose iteration does not converge, or that meet
-    ``h_max`` without neighbours, keep the bounded h, are listed in
-    ``DensityResult.failed`` and counted in the run report.
+    This method is the readable reference; the compiled engine
+    (:mod:`sphkit.engine`, ``Simulation(engine=...)``) runs the same
+    per-particle iteration (same bracket, step limits and convergence test)
+    fused with the density sums, and shares :meth:`finish`.
 
     Parameters
     ----------
@@ -185,23 +116,6 @@ class AdaptiveH(SmoothingLength):
         rho = m * w0 + pair_sum(n, pairs, m[j] * wi, m[i] * wj)
         drho = m * dh0 + pair_sum(n, pairs, m[j] * dhi, m[i] * dhj)
         return rho, drho
-
-    def _compiled_code(self, kernel, n) -> int:
-        """Kernel code for the compiled loop, or -1 for the numpy path."""
-        if self.engine == "numpy":
-            return -1
-        from . import _fast
-        code = _fast.kernel_code(kernel)
-        if self.engine == "numba":
-            if code < 0:
-                raise ParameterError(f"AdaptiveH(engine='numba') supports the built-in kernels "
-                                     f"only; {type(kernel).__name__} needs engine='numpy'")
-            return code
-        # below ~1000 particles importing numba and loading its cached code
-        # (about half a second) costs more than the compiled loop saves in a run
-        if code < 0 or n < self.compiled_above or not _fast.available():
-            return -1
-        return code
 
     def density(self, kernel, x, m, h, box=None) -> DensityResult:
         n, d = x.shape
