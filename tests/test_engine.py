@@ -343,3 +343,19 @@ def test_gravity_bit_identical_for_any_thread_count():
     for a, b in ((d1, d2), (t1, t2)):
         np.testing.assert_array_equal(a[0], b[0])
         np.testing.assert_array_equal(a[1], b[1])
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_particles_without_neighbours_fail_on_both_paths(n):
+    """A lone particle's h has no root: both paths stop and report every particle failed
+    (the compiled engine after widening its lists max_iter times), none raises."""
+    rng = np.random.default_rng(99)
+    print("seed 99")
+    p = Particles(x=10 * rng.random((n, 3)), v=np.zeros((n, 3)), m=np.ones(n), u=np.ones(n),
+                  h=np.full(n, 0.3))
+    for engine in ("numpy", "compiled"):
+        sim = Simulation(particles=p, kernel=CubicSpline(3), eos=IdealGas(), engine=engine,
+                         smoothing=AdaptiveH())
+        a, _ = sim.derivatives(*sim.get_state(), 0.0)
+        np.testing.assert_array_equal(sim.last.failed, np.arange(n))
+        assert np.all(np.isfinite(sim.last.rho)) and np.all(np.isfinite(a))

@@ -292,8 +292,21 @@ class CompiledEngine:
                 disp = 0.0
                 widened = True
             else:
-                raise ParameterError("adaptive h: the neighbour lists kept overflowing after "
-                                     f"{s.max_iter} rebuilds")
+                # still outgrowing its list after max_iter searches (a particle
+                # without neighbours): as on the numpy path, keep the h reached,
+                # sum there, and report the particle failed
+                out = overflow.copy()
+                R = np.maximum(self.lists.R, sup * h_out * (1.0 + self.skin))
+                self._build(xs, R, h_out, same_order=True)
+                L = self.lists
+                h1, r1, d1 = np.empty(n), np.empty(n), np.empty(n)
+                a1 = np.zeros(n, dtype=np.bool_)
+                o1 = np.zeros(n, dtype=np.bool_)
+                mod.density_adaptive(xs, ms, h_out, L.offsets, L.nbr, L.R, 0.0, self.per,
+                                     self.L, float(s.eta), float(s.tol), 0, float(s.h_min),
+                                     float(s.h_max), h1, r1, d1, a1, o1)
+                rho[out], drho[out], active[out] = r1[out], d1[out], True
+                widened = False
             if widened:
                 # radii widened along the way (from a poor guess of h): fit the
                 # lists to the solved h, so that later steps scan no excess
