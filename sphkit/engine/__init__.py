@@ -228,15 +228,16 @@ class CompiledEngine:
         waking the thread pool costs more than it saves there (same results)."""
         import numba
         work = len(self.lists) if self.lists is not None else 50 * n
-        if work < self.serial_below and numba.get_num_threads() > 1:
+        before = numba.get_num_threads()
+        if work < self.serial_below and before > 1:
             numba.set_num_threads(1)
-            return True
-        return False
+            return before
+        return 0
 
-    def _restore(self, was):
-        if was:
+    def _restore(self, before):
+        if before:
             import numba
-            numba.set_num_threads(self.n_threads)
+            numba.set_num_threads(before)
 
     def density(self, x, m, h):
         """Density and h: ``DensityResult`` with ``pairs=None`` (original order)."""
