@@ -165,7 +165,6 @@ class CompiledEngine:
         self.resort_every = int(resort_every)
         self.serial_below = int(serial_below)
         self._since_sort = 0
-        self.evaluations = 0
         self._s = {}
 
     # ---------------------------------------------------------------- lists
@@ -261,7 +260,6 @@ class CompiledEngine:
     def _density(self, x, m, h):
         from ..smoothing import DensityResult
 
-        self.evaluations += 1
         mod = self.mod
         xs, hs, disp = self._prepare(x, np.asarray(h, dtype=float))
         ms = np.ascontiguousarray(m[self.order], dtype=float)

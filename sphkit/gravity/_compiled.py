@@ -15,7 +15,7 @@ import numpy as np
 
 from . import softening as _soft
 
-__all__ = ["pair_softening", "direct_sum"]
+__all__ = ["pair_softening", "pair_gravity", "direct_sum"]
 
 _jit = numba.njit(cache=True)
 _inner = _jit(_soft._inner)
@@ -24,6 +24,20 @@ _outer = _jit(_soft._outer)
 # compiled namespace instead of the numpy one
 pair_softening = _jit(types.FunctionType(_soft.pair_softening.__code__, globals(),
                                          "pair_softening"))
+
+
+@numba.njit(cache=True)
+def pair_gravity(r2, hi, hj):
+    """``(f/r, phi)`` per unit G m_j of one pair: Newtonian beyond 2 max(h_i, h_j),
+    else the mean of the two particles' softened kernels (symmetric in i, j)."""
+    hm = 2.0 * max(hi, hj)
+    if r2 >= hm * hm:
+        inv_r = 1.0 / math.sqrt(r2)
+        return inv_r * inv_r * inv_r, -inv_r
+    r = math.sqrt(r2)
+    f1, p1 = pair_softening(r, hi)
+    f2, p2 = pair_softening(r, hj)
+    return 0.5 * (f1 + f2), 0.5 * (p1 + p2)
 
 
 # reassociation and FMA contraction let the j-sum vectorise (1.5x measured); no
@@ -56,19 +70,7 @@ def direct_sum(xs, ms, hs):
             dx = xi - xs[j, 0]
             dy = yi - xs[j, 1]
             dz = zi - xs[j, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            hj = hs[j]
-            hm = 2.0 * max(hi, hj)
-            if r2 >= hm * hm:
-                inv_r = 1.0 / math.sqrt(r2)
-                fr = inv_r * inv_r * inv_r
-                phi = -inv_r
-            else:
-                r = math.sqrt(r2)
-                f1, p1 = pair_softening(r, hi)
-                f2, p2 = pair_softening(r, hj)
-                fr = 0.5 * (f1 + f2)
-                phi = 0.5 * (p1 + p2)
+            fr, phi = pair_gravity(dx * dx + dy * dy + dz * dz, hi, hs[j])
             fm = ms[j] * fr
             ax -= fm * dx
             ay -= fm * dy

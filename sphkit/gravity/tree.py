@@ -333,17 +333,12 @@ def _walk(xs, ms, hs, links, node, use_quad, stack_size):
                     dx = xi - xs[j, 0]
                     dy = yi - xs[j, 1]
                     dz = zi - xs[j, 2]
-                    d2 = dx * dx + dy * dy + dz * dz
-                    d = math.sqrt(d2)
-                    f1, p1 = pair_softening(d, hi)
-                    f2, p2 = pair_softening(d, hs[j])
-                    fsum = f1 + f2
-                    psum = p1 + p2
-                    fm = 0.5 * fsum * ms[j]
+                    fr, phi = pair_gravity(dx * dx + dy * dy + dz * dz, hi, hs[j])
+                    fm = fr * ms[j]
                     ax -= fm * dx
                     ay -= fm * dy
                     az -= fm * dz
-                    ph += 0.5 * psum * ms[j]
+                    ph += phi * ms[j]
             else:
                 c0 = links[nd, 0]
                 for c in range(c0, c0 + links[nd, 1]):
@@ -357,7 +352,7 @@ def _walk(xs, ms, hs, links, node, use_quad, stack_size):
 
 
 _KERNELS = None
-pair_softening = None   # the compiled softening, bound in _kernels()
+pair_gravity = None   # the compiled pair force and potential, bound in _kernels()
 
 
 def _kernels():
@@ -370,8 +365,8 @@ def _kernels():
             raise ImportError("TreeGravity needs numba (pip install numba); "
                               "DirectGravity needs nothing beyond numpy") from exc
         prange = numba.prange  # resolved by numba when each kernel compiles
-        global pair_softening
-        from ._compiled import pair_softening
+        global pair_gravity
+        from ._compiled import pair_gravity
         par = numba.njit(cache=True, parallel=True)
         _KERNELS = types.SimpleNamespace(
             keys=par(_morton_keys),
