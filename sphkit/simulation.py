@@ -162,6 +162,9 @@ class Simulation:
             raise ParameterError(f"Simulation.engine = {value!r} is not known"
                                  f"{did_you_mean(str(value), ENGINES)}; expected one of "
                                  f"{', '.join(ENGINES)}")
+        # a new choice is resolved again at the next evaluation
+        object.__setattr__(self, "_engine", None)
+        object.__setattr__(self, "_engine_note", None)
 
     def __attrs_post_init__(self):
         self.particles = self.particles.copy().validate()

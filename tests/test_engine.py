@@ -359,3 +359,12 @@ def test_particles_without_neighbours_fail_on_both_paths(n):
         a, _ = sim.derivatives(*sim.get_state(), 0.0)
         np.testing.assert_array_equal(sim.last.failed, np.arange(n))
         assert np.all(np.isfinite(sim.last.rho)) and np.all(np.isfinite(a))
+
+
+def test_changing_engine_after_a_run_takes_effect():
+    p = random_particles(3, 1200, seed=101)
+    sim, _ = evaluate(p, "compiled")
+    assert sim.describe()["engine"]["class"] == "compiled"
+    sim.engine = "numpy"
+    sim.refresh()
+    assert sim.describe()["engine"] == {"class": "numpy", "reason": "engine='numpy'"}
