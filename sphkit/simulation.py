@@ -293,7 +293,7 @@ class Simulation:
             from .engine.codegen import NotCompilable
             try:
                 self._engine = CompiledEngine(self.kernel, self.viscosity, self.smoothing,
-                                              self.box, gravity=self.gravity is not None)
+                                              self.box)
                 note = self._engine.describe()
             except NotCompilable as e:
                 if self.engine == "compiled":

@@ -113,9 +113,6 @@ class CompiledEngine:
     viscosity : Viscosity or None
     smoothing : ConstantH or AdaptiveH
     box : Box or None
-    gravity : bool
-        Whether the scene has self-gravity (the softening's grad-h pass is
-        then compiled on its first call).
     skin : float
         Lists are built with radius ``support * h * (1 + skin)`` and reused
         while ``support * h + 2 * max displacement`` stays inside it.
@@ -134,7 +131,7 @@ class CompiledEngine:
         A component cannot be compiled (the caller falls back to numpy).
     """
 
-    def __init__(self, kernel, viscosity, smoothing, box=None, gravity=False, skin=0.1,
+    def __init__(self, kernel, viscosity, smoothing, box=None, skin=0.1,
                  leaf_size=16, resort_every=8, serial_below=SERIAL_BELOW):
         from ..smoothing import AdaptiveH, ConstantH
         from . import codegen
