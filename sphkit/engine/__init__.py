@@ -218,6 +218,12 @@ class CompiledEngine:
         self._build(xs, sup * hs * (1.0 + self.skin), hs)
         return xs, hs, 0.0
 
+    def _unsort(self, a):
+        """A per-particle array from Morton order back to the caller's order."""
+        out = np.empty_like(a)
+        out[self.order] = a
+        return out
+
     # ---------------------------------------------------------------- passes
     def _serial(self, n):
         """Below ``serial_below`` neighbour-list entries the loops run on one thread:
@@ -316,17 +322,10 @@ class CompiledEngine:
             omega = None
             failed_s = np.zeros(0, dtype=np.int64)
         self._s = {"xs": xs, "ms": ms, "hs": hs, "rho": rho, "omega": omega}
-        inv = self.order
-        out_rho = np.empty(n)
-        out_rho[inv] = rho
-        out_h = np.empty(n)
-        out_h[inv] = hs
-        out_omega = None
-        if omega is not None:
-            out_omega = np.empty(n)
-            out_omega[inv] = omega
-        failed = np.sort(inv[failed_s]) if failed_s.size else failed_s
-        return DensityResult(out_rho, out_h, out_omega, None, failed)
+        un = self._unsort
+        failed = np.sort(self.order[failed_s]) if failed_s.size else failed_s
+        return DensityResult(un(rho), un(hs), None if omega is None else un(omega), None,
+                             failed)
 
     def _forces(self, v, p, c, G):
         mod = self.mod
@@ -351,13 +350,8 @@ class CompiledEngine:
         mod.forces(s["xs"], vs, s["ms"], s["hs"], s["rho"], ps, cs, omega, zeta,
                    float(G) if G is not None else 0.0, self.adaptive, L.offsets, L.nbr,
                    self.per, self.L, a, du, vsig, nn)
-        out_a = np.empty_like(a)
-        out_a[o] = a
-        out_du = np.empty(n)
-        out_du[o] = du
-        out_vs = np.empty(n)
-        out_vs[o] = vsig
-        return out_a, out_du, out_vs, int(nn.sum()) // 2
+        un = self._unsort
+        return un(a), un(du), un(vsig), int(nn.sum()) // 2
 
     def pairs(self):
         """The interacting pairs (i < j, original indices) as :class:`sphkit.neighbours.Pairs`.
@@ -374,10 +368,7 @@ class CompiledEngine:
         j = L.nbr.astype(np.int64)
         keep = i < j
         i, j = self.order[i[keep]], self.order[j[keep]]
-        x = self._wrap(np.empty((n, self.kernel.dim)))
-        x[self.order] = s["xs"]
-        h = np.empty(n)
-        h[self.order] = s["hs"]
+        x, h = self._unsort(s["xs"]), self._unsort(s["hs"])
         dx = _separation(x, i, j, self.box)
         r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
         sup = float(self.kernel.support)
