@@ -36,7 +36,6 @@ The measured table is in benchmarks/README.md.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import platform
 import sys
@@ -53,7 +52,7 @@ from sphkit import (AdaptiveH, CubicSpline, IdealGas, Leapfrog, MonaghanViscosit
 from sphkit.gravity import DirectGravity  # noqa: E402
 
 SEED = 20240602
-SIZES = (1000, 3000, 10_000, 30_000, 100_000)
+SIZES = (1000, 10_000, 100_000, 300_000, 1_000_000)
 
 
 def lattice_sphere(n_target: int, seed: int = SEED) -> tuple[Particles, float]:
@@ -128,7 +127,7 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+",
-                    default=[1000, 10_000, 100_000, 300_000, 1_000_000])
+                    default=list(SIZES))
     ap.add_argument("--quick", action="store_true", help="N = 1e3, 1e4, 1e5")
     ap.add_argument("--series", nargs="+", choices=("hydro", "tree", "direct"),
                     default=["hydro", "tree"])

@@ -22,7 +22,7 @@ pytest.importorskip("numba")
 
 from sphkit import (KERNELS, AdaptiveH, ConstantH, CubicSpline, IdealGas, Kernel,  # noqa: E402
                     Leapfrog, MonaghanViscosity, ParameterError, Particles, Simulation)
-from sphkit.engine import CompiledEngine, set_threads  # noqa: E402
+from sphkit.engine import set_threads  # noqa: E402
 from sphkit.engine.codegen import NotCompilable, scalar_source  # noqa: E402
 from sphkit.neighbours import Box  # noqa: E402
 

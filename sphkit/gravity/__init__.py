@@ -195,5 +195,5 @@ def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 
 
 
 
-# after Gravity: direct.py subclasses it; _check_inputs is shared with the tree
-from .direct import DirectGravity, _check_inputs  # noqa: E402,F401
+# after Gravity: direct.py subclasses it
+from .direct import DirectGravity  # noqa: E402
