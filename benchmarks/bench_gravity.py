@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="N = 1e3, 3e3, 1e4 only")
     ap.add_argument("--budget", type=float, default=60.0,
                     help="skip the direct sum where it would take longer than this [s]")
-    ap.add_argument("--theta", type=float, default=0.45)
+    ap.add_argument("--theta", type=float, default=0.6)
     args = ap.parse_args(argv)
     sizes = [1000, 3000, 10_000] if args.quick else sorted(args.sizes)
 

@@ -29,7 +29,7 @@ included, ~150 MB of it fixed) and that RSS per particle. The last row is
 the least-squares slope of log t against log N. The thread count is
 numba's (every core unless ``--threads`` or SPHKIT_THREADS says otherwise).
 
-Series: hydro (``gravity=None``), tree (``TreeGravity``, theta = 0.45),
+Series: hydro (``gravity=None``), tree (``TreeGravity``, theta = 0.6),
 direct (``DirectGravity``, compiled, O(N^2); skipped above 3e4 by default).
 The measured table is in benchmarks/README.md.
 """

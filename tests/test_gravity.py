@@ -214,17 +214,16 @@ def planet():
 
 def test_tree_vs_direct_polytrope(planet, tree_cls):
     """Per-particle relative force error |a_tree - a_direct| / |a_direct| at the
-    default opening angle (theta = 0.45).
+    default opening angle (theta = 0.6, group walk).
 
-    Asserted: every particle <= 1e-2 (measured 6.1e-3, at r ~ 0.05 near the
-    centre, where the net force tends to zero while the multipole error
-    stays set by the surrounding mass); the 99th percentile <= 5e-3
-    (measured 1.26e-3). At theta = 0.5 the worst particle was 1.01e-2, which
-    is why the default is 0.45. The potential must agree to 1e-3 everywhere.
+    Asserted: every particle <= 1e-2 (measured 5.4e-3, near the centre,
+    where the net force tends to zero while the multipole error stays set by
+    the surrounding mass); the 99th percentile <= 5e-3 (measured 1.48e-3);
+    the median <= 1e-3 (2.1e-4). The potential must agree to 1e-3 everywhere.
     """
     x, m, h, r, a_dir, phi_dir = planet
     tree = tree_cls()
-    assert tree.theta == 0.45
+    assert tree.theta == 0.6
     a, phi = tree.accelerations(x, m, h)
     err = np.linalg.norm(a - a_dir, axis=1) / np.linalg.norm(a_dir, axis=1)
     p50, p99 = np.percentile(err, [50, 99])

@@ -46,7 +46,7 @@ def _common(**over):
         # the number is sphkit.gravity.DIRECT_BELOW (a test keeps them equal; not
         # imported here, so that listing scenarios loads no gravity code)
         "gravity": Param("auto", "", "self-gravity solver (auto: the exact direct sum "
-                         "below 2500 particles, the measured crossover, else the tree)",
+                         "below 2000 particles, where it costs at most ~2x the tree, else the tree)",
                          choices=("auto", "direct", "tree")),
         "eta": Param(1.2, "", "h = eta (m/rho)^(1/3)"),
         "cfl": Param(0.3, "", "Courant number"),

@@ -142,17 +142,18 @@ class Gravity(abc.ABC):
 # softening (cubic spline, support 2h; Price & Monaghan 2007)
 # ----------------------------------------------------------------------
 #: below this many particles ``choose_gravity(method="auto")`` picks the direct
-#: sum. Measured on the compiled versions (threaded direct sum against the
-#: threaded tree at the default theta, n = 1 polytrope, 2-core machine;
-#: ``python benchmarks/bench_gravity.py --sizes 1000 2000 3000 4000 6000``):
-#: 0.014 s against 0.019 s at N = 2000, 0.029 against 0.028 at 3000, 0.072
-#: against 0.043 at 4000; the fitted crossover is N ~ 2400 (wall) to 2700
-#: (CPU). Below it the sum is also exact and conserves momentum and angular
-#: momentum to round-off.
-DIRECT_BELOW = 2500
+#: sum. The direct sum is exact and conserves momentum and angular momentum to
+#: round-off, the tree only to its force error, so ``auto`` keeps the sum while
+#: it costs at most about twice the tree. Measured on the compiled versions
+#: (threaded direct sum against the threaded group-walk tree at theta = 0.6,
+#: n = 1 polytrope, 2-core machine; ``python benchmarks/bench_gravity.py
+#: --sizes 1000 2000 3000 5000 10000``): 6.0 against 4.5 ms at N = 1000, 20.4
+#: against 11.5 ms at 2000 (1.8x), 50 against 22 ms at 3000 (2.3x); equal cost
+#: at N ~ 700-800.
+DIRECT_BELOW = 2000
 
 
-def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 0.45,
+def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 0.6,
                    direct_below: int = DIRECT_BELOW) -> Gravity:
     """Return a gravity solver suited to ``n`` particles.
 

@@ -89,11 +89,11 @@ def _inner(q):
     return 4.0 / 3.0 + q2 * (-1.2 + 0.5 * q), q2 * (2.0 / 3.0 + q2 * (-0.3 + 0.1 * q)) - 1.4
 
 
-def _outer(q):
-    """(h^3 f/r, h phi) of the softening for 1 <= q < 2; scalars or arrays."""
+def _outer(q, iq):
+    """(h^3 f/r, h phi) of the softening for 1 <= q < 2, given q and iq = 1/q; scalars or arrays."""
     q2 = q * q
-    return (8.0 / 3.0 + q * (-3.0 + q * (1.2 - q / 6.0)) - 1.0 / (15.0 * q2 * q),
-            q2 * (4.0 / 3.0 + q * (-1.0 + q * (0.3 - q / 30.0))) - 1.6 + 1.0 / (15.0 * q))
+    return (8.0 / 3.0 + q * (-3.0 + q * (1.2 - q / 6.0)) - iq * iq * iq / 15.0,
+            q2 * (4.0 / 3.0 + q * (-1.0 + q * (0.3 - q / 30.0))) - 1.6 + iq / 15.0)
 
 
 def pair_softening(r, h):
@@ -107,7 +107,7 @@ def pair_softening(r, h):
         a, b = _inner(q)
         return a / (h * h * h), b / h
     if q < 2.0:
-        a, b = _outer(q)
+        a, b = _outer(q, 1.0 / q)
         return a / (h * h * h), b / h
     return 1.0 / (r * r * r), -1.0 / r
 
@@ -130,7 +130,7 @@ def _force_over_r_and_potential(r, h):
     out_f[inner] = a / (hi * hi * hi)
     out_p[inner] = b / hi
     ho = h[outer]
-    a, b = _outer(q[outer])
+    a, b = _outer(q[outer], 1.0 / q[outer])
     out_f[outer] = a / (ho * ho * ho)
     out_p[outer] = b / ho
     rf = r[far]

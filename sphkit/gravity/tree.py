@@ -17,18 +17,28 @@ particles, split until a node holds at most ``leaf_size`` particles. Each
 node carries its mass :math:`M`, centre of mass :math:`\mathbf s`, traceless
 quadrupole :math:`Q_{ab} = \sum_k m_k (3 d_a d_b - d^2\delta_{ab})`,
 :math:`\mathbf d = \mathbf x_k - \mathbf s`, the tight bounding box of its
-particles and their largest h. A target *i* accepts a node as a multipole
-when
+particles and their largest h.
 
-1. :math:`|\mathbf x_i - \mathbf s| > \ell/\theta + \delta` -- the opening
-   criterion with the centre-of-mass offset :math:`\delta` from the cube's
-   geometric centre (Barnes 1994; it guards against the "exploding galaxy"
-   failure of the plain :math:`\ell/d < \theta` test), :math:`\ell` the
-   cube's side; and
-2. the node's bounding box lies wholly beyond :math:`2\max(h_i, h_{max})` of
-   :math:`\mathbf x_i` -- every pair in it is then unsoftened, so the
-   Newtonian multipole is exact to its order and the softening is never
+The walk serves groups of ``group_size`` consecutive particles on the curve
+(Barnes 1990): each group walks the tree once against its own bounding box
+*B* and largest smoothing length :math:`h_B`, and accepts a node as a
+multipole when
+
+1. the distance from the node's centre of mass to *B* exceeds
+   :math:`\ell/\theta + \delta` -- the opening criterion with the
+   centre-of-mass offset :math:`\delta` from the cube's geometric centre
+   (Barnes 1994; it guards against the "exploding galaxy" failure of the
+   plain :math:`\ell/d < \theta` test), :math:`\ell` the cube's side; and
+2. the node's bounding box lies wholly beyond :math:`2\max(h_B, h_{max})`
+   of *B* -- every pair in it is then unsoftened, so the Newtonian
+   multipole is exact to its order and the softening is never
    approximated.
+
+Both tests hold for every particle of the group if they hold for its box,
+so the group walk is at least as strict as a walk per particle; it costs
+one walk per group instead of one per particle, and leaves three lists
+(multipoles, Newtonian pairs, softened pairs) that every particle of the
+group sums in tight loops that the compiler vectorises.
 
 An accepted node contributes, with :math:`\mathbf r = \mathbf x_i - \mathbf s`,
 
@@ -46,9 +56,9 @@ cubic-spline softening of :class:`sphkit.gravity.DirectGravity` (mean of
 therefore differ only by the truncated multipole expansion. On a
 10^4-particle n = 1 polytrope with quadrupoles (tests/test_gravity.py) the
 worst per-particle relative force error, reached near the centre where the
-net force vanishes, is 6.1e-3 at the default ``theta = 0.45`` (1.26e-3 at
-the 99th percentile) and 1.01e-2 at ``theta = 0.5`` (2.0e-3), for 15 % more
-time than at 0.5; 6e-4 at the 99th percentile for theta = 0.35.
+net force vanishes, is 5.4e-3 at the default ``theta = 0.6`` (1.5e-3 at
+the 99th percentile, 2.1e-4 median); 1.7e-3 (5.7e-4) at theta = 0.45 and
+7.2e-3 (2.9e-3) at theta = 0.7.
 
 Conservation: multipole forces are not pairwise antisymmetric, so total
 momentum is conserved only to the force error (like every Barnes-Hut code),
@@ -63,6 +73,7 @@ theta -> 0; this module keeps sphkit's softening exact.
 References
 ----------
 Barnes J., Hut P., 1986, Nature 324, 446.
+Barnes J. E., 1990, J. Comput. Phys. 87, 161 (the group walk).
 Barnes J. E., 1994, in Computational Astrophysics, eds. Barnes et al., Springer, p. 33.
 Hernquist L., 1987, ApJS 64, 715 (quadrupole terms).
 Price D. J., Monaghan J. J., 2007, MNRAS 374, 1347 (softening).
@@ -112,73 +123,58 @@ def _morton_keys(x, lo, side, levels):
     return keys
 
 
-def _build(keys, lo, side, leaf_size, levels):
+def _build(keys, lo, side, leaf_size, levels, cap):
     """Octree on sorted Morton keys: per node its particle range and children.
 
     Nodes are numbered breadth first, so a node's children follow it and the
-    children of one node are contiguous.
+    children of one node are contiguous. Returns ``links`` (n_nodes, 5):
+    first child (-1 for a leaf), number of children, first and one-past-last
+    particle, level; and ``cen`` (n_nodes, 3), the cubes' centres. Both are
+    empty when the tree needs more than ``cap`` nodes: the caller retries
+    with more (growing the arrays in here would cost seconds of compile time).
     """
     n = keys.shape[0]
-    cap = max(64, 2 * (n // max(leaf_size, 1)) + 64)
-    start = np.empty(cap, dtype=np.int64)
-    end = np.empty(cap, dtype=np.int64)
-    first = np.empty(cap, dtype=np.int64)
-    count = np.empty(cap, dtype=np.int64)
-    level = np.empty(cap, dtype=np.int64)
+    links = np.empty((cap, 5), dtype=np.int64)
     cen = np.empty((cap, 3))
-    start[0] = 0
-    end[0] = n
-    level[0] = 0
+    links[0, 2] = 0
+    links[0, 3] = n
+    links[0, 4] = 0
     for a in range(3):
         cen[0, a] = lo[a] + 0.5 * side
     nnodes = 1
     i = 0
     while i < nnodes:
-        s = start[i]
-        e = end[i]
-        first[i] = -1
-        count[i] = 0
-        if e - s > leaf_size and level[i] < levels:
-            shift = 3 * (levels - level[i] - 1)
-            half = side / (1 << level[i]) * 0.25  # child-centre offset
-            first[i] = nnodes
+        s = links[i, 2]
+        e = links[i, 3]
+        lev = links[i, 4]
+        links[i, 0] = -1
+        links[i, 1] = 0
+        if e - s > leaf_size and lev < levels:
+            shift = 3 * (levels - lev - 1)
+            half = side / (1 << lev) * 0.25  # child-centre offset
+            links[i, 0] = nnodes
             j = s
             while j < e:
                 o = (keys[j] >> shift) & 7
                 k = j + 1
                 while k < e and ((keys[k] >> shift) & 7) == o:
                     k += 1
-                if nnodes == cap:  # grow every node array
-                    cap *= 2
-                    start2 = np.empty(cap, dtype=np.int64)
-                    end2 = np.empty(cap, dtype=np.int64)
-                    first2 = np.empty(cap, dtype=np.int64)
-                    count2 = np.empty(cap, dtype=np.int64)
-                    level2 = np.empty(cap, dtype=np.int64)
-                    cen2 = np.empty((cap, 3))
-                    start2[:nnodes] = start[:nnodes]
-                    end2[:nnodes] = end[:nnodes]
-                    first2[:nnodes] = first[:nnodes]
-                    count2[:nnodes] = count[:nnodes]
-                    level2[:nnodes] = level[:nnodes]
-                    cen2[:nnodes] = cen[:nnodes]
-                    start, end, first, count, level, cen = (
-                        start2, end2, first2, count2, level2, cen2)
-                start[nnodes] = j
-                end[nnodes] = k
-                level[nnodes] = level[i] + 1
+                if nnodes == cap:
+                    return links[:0].copy(), cen[:0].copy()
+                links[nnodes, 2] = j
+                links[nnodes, 3] = k
+                links[nnodes, 4] = lev + 1
                 cen[nnodes, 0] = cen[i, 0] + (((o >> 2) & 1) - 0.5) * 2.0 * half
                 cen[nnodes, 1] = cen[i, 1] + (((o >> 1) & 1) - 0.5) * 2.0 * half
                 cen[nnodes, 2] = cen[i, 2] + ((o & 1) - 0.5) * 2.0 * half
-                count[i] += 1
+                links[i, 1] += 1
                 nnodes += 1
                 j = k
         i += 1
-    return (start[:nnodes].copy(), end[:nnodes].copy(), first[:nnodes].copy(),
-            count[:nnodes].copy(), level[:nnodes].copy(), cen[:nnodes].copy())
+    return links[:nnodes].copy(), cen[:nnodes].copy()
 
 
-def _moments(xs, ms, hs, start, end, level, cen, side, theta):
+def _moments(xs, ms, hs, links, cen, side, theta):
     """Per node: centre of mass, squared opening radius, bounding box, h_max, mass, quadrupole.
 
     Packed in one (n_nodes, 18) array so that a node's data sit in two or
@@ -187,11 +183,11 @@ def _moments(xs, ms, hs, start, end, level, cen, side, theta):
     the particles' bounding box, 10 largest h, 11 mass, 12-17 quadrupole
     xx, yy, zz, xy, xz, yz of sum m (3 d_a d_b - d^2 delta_ab).
     """
-    nn = start.shape[0]
+    nn = links.shape[0]
     node = np.zeros((nn, 18))
     for nd in prange(nn):
-        s = start[nd]
-        e = end[nd]
+        s = links[nd, 2]
+        e = links[nd, 3]
         mt = 0.0
         sx = 0.0
         sy = 0.0
@@ -245,7 +241,7 @@ def _moments(xs, ms, hs, start, end, level, cen, side, theta):
         ox = cx - cen[nd, 0]
         oy = cy - cen[nd, 1]
         oz = cz - cen[nd, 2]
-        ell = side / (1 << level[nd])
+        ell = side / (1 << links[nd, 4])
         ro = ell / theta + math.sqrt(ox * ox + oy * oy + oz * oz)
         node[nd, 0] = cx
         node[nd, 1] = cy
@@ -268,91 +264,190 @@ def _moments(xs, ms, hs, start, end, level, cen, side, theta):
     return node
 
 
-def _walk(xs, ms, hs, links, node, use_quad, stack_size):
-    """Tree walk for every (sorted) particle: sum over accepted nodes and open leaves.
+def _walk(xs, ms, hs, links, node, group_size, use_quad, stack_size, cap):
+    """Tree walk per group of ``group_size`` consecutive (sorted) particles.
 
-    ``links`` (n_nodes, 4) holds first child, number of children, first and
-    one-past-last particle; ``node`` is the packed array of :func:`_moments`.
+    ``links`` (n_nodes, 5) holds first child, number of children, first and
+    one-past-last particle, level (:func:`_build`); ``node`` is the packed array of :func:`_moments`.
+    Each group walks the tree once against its bounding box and collects
+    three lists: accepted nodes (multipoles), particles of leaves wholly
+    beyond every softening length (Newtonian pairs) and particles of the
+    other leaves (softened pairs, the group's own particles among them).
+    Every particle of the group then sums the three lists, in list order.
+    A list that fills up is summed and emptied, and the walk goes on.
 
     Returns ``acc`` (N, 3) and ``pot`` (N,) per unit G, in sorted order.
     """
     n = xs.shape[0]
     acc = np.zeros((n, 3))
     pot = np.zeros(n)
-    for i in prange(n):
+    ng = (n + group_size - 1) // group_size
+    per = 32                          # groups per task: the lists are allocated once per task
+    for t in prange((ng + per - 1) // per):
         stack = np.empty(stack_size, dtype=np.int64)
-        xi = xs[i, 0]
-        yi = xs[i, 1]
-        zi = xs[i, 2]
-        hi = hs[i]
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        ph = 0.0
-        stack[0] = 0
-        sp = 1
-        while sp > 0:
-            sp -= 1
-            nd = stack[sp]
-            rx = xi - node[nd, 0]
-            ry = yi - node[nd, 1]
-            rz = zi - node[nd, 2]
-            r2 = rx * rx + ry * ry + rz * rz
-            accept = False
-            if r2 > node[nd, 3]:
-                # distance from x_i to the node's bounding box
-                gx = max(node[nd, 4] - xi, 0.0, xi - node[nd, 7])
-                gy = max(node[nd, 5] - yi, 0.0, yi - node[nd, 8])
-                gz = max(node[nd, 6] - zi, 0.0, zi - node[nd, 9])
-                hs2 = 2.0 * max(hi, node[nd, 10])
-                accept = gx * gx + gy * gy + gz * gz >= hs2 * hs2
-            if accept:
-                mass = node[nd, 11]
-                inv_r2 = 1.0 / r2
-                inv_r = math.sqrt(inv_r2)
-                mi3 = mass * inv_r * inv_r2
-                ax -= mi3 * rx
-                ay -= mi3 * ry
-                az -= mi3 * rz
-                ph -= mass * inv_r
-                if use_quad:
-                    qrx = node[nd, 12] * rx + node[nd, 15] * ry + node[nd, 16] * rz
-                    qry = node[nd, 15] * rx + node[nd, 13] * ry + node[nd, 17] * rz
-                    qrz = node[nd, 16] * rx + node[nd, 17] * ry + node[nd, 14] * rz
-                    rqr = rx * qrx + ry * qry + rz * qrz
-                    inv_r5 = inv_r * inv_r2 * inv_r2
-                    c7 = 2.5 * rqr * inv_r5 * inv_r2
-                    ax += qrx * inv_r5 - c7 * rx
-                    ay += qry * inv_r5 - c7 * ry
-                    az += qrz * inv_r5 - c7 * rz
-                    ph -= 0.5 * rqr * inv_r5
-            elif links[nd, 1] == 0:
-                for j in range(links[nd, 2], links[nd, 3]):
-                    if j == i:
-                        continue
-                    dx = xi - xs[j, 0]
-                    dy = yi - xs[j, 1]
-                    dz = zi - xs[j, 2]
-                    fr, phi = pair_gravity(dx * dx + dy * dy + dz * dz, hi, hs[j])
-                    fm = fr * ms[j]
-                    ax -= fm * dx
-                    ay -= fm * dy
-                    az -= fm * dz
-                    ph += phi * ms[j]
-            else:
-                c0 = links[nd, 0]
-                for c in range(c0, c0 + links[nd, 1]):
-                    stack[sp] = c
-                    sp += 1
-        acc[i, 0] = ax
-        acc[i, 1] = ay
-        acc[i, 2] = az
-        pot[i] = ph
+        mp = np.empty((10, cap))     # multipoles: centre, mass, quadrupole
+        nw = np.empty((4, cap))      # Newtonian particles: x, m
+        sf = np.empty((6, cap))      # softened particles: x, m, h, 1/h
+        sj = np.empty(cap, dtype=np.int64)
+        for g in range(t * per, min(ng, (t + 1) * per)):
+            i0 = g * group_size
+            i1 = min(n, i0 + group_size)
+            glx = xs[i0, 0]
+            gly = xs[i0, 1]
+            glz = xs[i0, 2]
+            gux = glx
+            guy = gly
+            guz = glz
+            ghm = hs[i0]
+            for i in range(i0 + 1, i1):
+                glx = min(glx, xs[i, 0])
+                gly = min(gly, xs[i, 1])
+                glz = min(glz, xs[i, 2])
+                gux = max(gux, xs[i, 0])
+                guy = max(guy, xs[i, 1])
+                guz = max(guz, xs[i, 2])
+                ghm = max(ghm, hs[i])
+            nm = 0
+            nn = 0
+            ns = 0
+            stack[0] = 0
+            sp = 1
+            while True:
+                full = False
+                if sp > 0:
+                    sp -= 1
+                    nd = stack[sp]
+                    cx = node[nd, 0]
+                    cy = node[nd, 1]
+                    cz = node[nd, 2]
+                    # gap between the node's and the group's boxes, against every softening length
+                    gx = max(node[nd, 4] - gux, 0.0, glx - node[nd, 7])
+                    gy = max(node[nd, 5] - guy, 0.0, gly - node[nd, 8])
+                    gz = max(node[nd, 6] - guz, 0.0, glz - node[nd, 9])
+                    hs2 = 2.0 * max(ghm, node[nd, 10])
+                    beyond = gx * gx + gy * gy + gz * gz >= hs2 * hs2
+                    accept = False
+                    if beyond:
+                        # distance from the centre of mass to the group's box
+                        ex = max(glx - cx, 0.0, cx - gux)
+                        ey = max(gly - cy, 0.0, cy - guy)
+                        ez = max(glz - cz, 0.0, cz - guz)
+                        accept = ex * ex + ey * ey + ez * ez > node[nd, 3]
+                    if accept:
+                        mp[0, nm] = cx
+                        mp[1, nm] = cy
+                        mp[2, nm] = cz
+                        for q in range(7):
+                            mp[3 + q, nm] = node[nd, 11 + q]
+                        nm += 1
+                        full = nm == cap
+                    elif links[nd, 1] == 0:
+                        j0 = links[nd, 2]
+                        j1 = links[nd, 3]
+                        if beyond and nn + (j1 - j0) <= cap:
+                            for j in range(j0, j1):
+                                nw[0, nn] = xs[j, 0]
+                                nw[1, nn] = xs[j, 1]
+                                nw[2, nn] = xs[j, 2]
+                                nw[3, nn] = ms[j]
+                                nn += 1
+                        elif not beyond and ns + (j1 - j0) <= cap:
+                            for j in range(j0, j1):
+                                sf[0, ns] = xs[j, 0]
+                                sf[1, ns] = xs[j, 1]
+                                sf[2, ns] = xs[j, 2]
+                                sf[3, ns] = ms[j]
+                                sf[4, ns] = hs[j]
+                                sf[5, ns] = 1.0 / hs[j]
+                                sj[ns] = j
+                                ns += 1
+                        else:  # no room: put the leaf back and empty the lists first
+                            stack[sp] = nd
+                            sp += 1
+                            full = True
+                    else:
+                        c0 = links[nd, 0]
+                        for c in range(c0, c0 + links[nd, 1]):
+                            stack[sp] = c
+                            sp += 1
+                if full or sp == 0:
+                    for i in range(i0, i1):
+                        xi = xs[i, 0]
+                        yi = xs[i, 1]
+                        zi = xs[i, 2]
+                        hi = hs[i]
+                        ihi = 1.0 / hi
+                        ax = 0.0
+                        ay = 0.0
+                        az = 0.0
+                        ph = 0.0
+                        if use_quad:
+                            for k in range(nm):
+                                rx = xi - mp[0, k]
+                                ry = yi - mp[1, k]
+                                rz = zi - mp[2, k]
+                                inv_r2 = 1.0 / (rx * rx + ry * ry + rz * rz)
+                                inv_r = math.sqrt(inv_r2)
+                                mi = mp[3, k] * inv_r
+                                qrx = mp[4, k] * rx + mp[7, k] * ry + mp[8, k] * rz
+                                qry = mp[7, k] * rx + mp[5, k] * ry + mp[9, k] * rz
+                                qrz = mp[8, k] * rx + mp[9, k] * ry + mp[6, k] * rz
+                                rqr = rx * qrx + ry * qry + rz * qrz
+                                inv_r5 = inv_r * inv_r2 * inv_r2
+                                c7 = (mi + 2.5 * rqr * inv_r5) * inv_r2
+                                ax += qrx * inv_r5 - c7 * rx
+                                ay += qry * inv_r5 - c7 * ry
+                                az += qrz * inv_r5 - c7 * rz
+                                ph -= mi + 0.5 * rqr * inv_r5
+                        else:
+                            for k in range(nm):
+                                rx = xi - mp[0, k]
+                                ry = yi - mp[1, k]
+                                rz = zi - mp[2, k]
+                                inv_r2 = 1.0 / (rx * rx + ry * ry + rz * rz)
+                                mi = mp[3, k] * math.sqrt(inv_r2)
+                                c3 = mi * inv_r2
+                                ax -= c3 * rx
+                                ay -= c3 * ry
+                                az -= c3 * rz
+                                ph -= mi
+                        for k in range(nn):
+                            dx = xi - nw[0, k]
+                            dy = yi - nw[1, k]
+                            dz = zi - nw[2, k]
+                            inv_r2 = 1.0 / (dx * dx + dy * dy + dz * dz)
+                            mi = nw[3, k] * math.sqrt(inv_r2)
+                            c3 = mi * inv_r2
+                            ax -= c3 * dx
+                            ay -= c3 * dy
+                            az -= c3 * dz
+                            ph -= mi
+                        for k in range(ns):
+                            dx = xi - sf[0, k]
+                            dy = yi - sf[1, k]
+                            dz = zi - sf[2, k]
+                            fr, phi = pair_gravity_select(dx * dx + dy * dy + dz * dz, hi, ihi,
+                                                          sf[4, k], sf[5, k])
+                            mj = sf[3, k] if sj[k] != i else 0.0   # the self-pair adds nothing
+                            ax -= fr * mj * dx
+                            ay -= fr * mj * dy
+                            az -= fr * mj * dz
+                            ph += phi * mj
+                        acc[i, 0] += ax
+                        acc[i, 1] += ay
+                        acc[i, 2] += az
+                        pot[i] += ph
+                    nm = 0
+                    nn = 0
+                    ns = 0
+                    if sp == 0:
+                        break
     return acc, pot
 
 
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 _KERNELS = None
-pair_gravity = None   # the compiled pair force and potential, bound in _kernels()
+pair_gravity_select = None   # the compiled pair force and potential, bound in _kernels()
 
 
 def _kernels():
@@ -365,14 +460,14 @@ def _kernels():
             raise ImportError("TreeGravity needs numba (pip install numba); "
                               "DirectGravity needs nothing beyond numpy") from exc
         prange = numba.prange  # resolved by numba when each kernel compiles
-        global pair_gravity
-        from ._compiled import pair_gravity
+        global pair_gravity_select
+        from ._compiled import pair_gravity_select
         par = numba.njit(cache=True, parallel=True)
         _KERNELS = types.SimpleNamespace(
             keys=par(_morton_keys),
             build=numba.njit(cache=True)(_build),
             moments=par(_moments),
-            walk=par(_walk),
+            walk=numba.njit(cache=True, parallel=True, fastmath=_FAST, error_model="numpy")(_walk),
         )
     return _KERNELS
 
@@ -397,27 +492,21 @@ class TreeGravity(Gravity):
     particles' kernels), self-pair excluded from force and potential;
     distant nodes enter as monopole + quadrupole, accepted when
     :math:`d > \ell/\theta + \delta` and beyond every softening length (see
-    :mod:`sphkit.gravity.tree`). Parallel over target particles with numba
-    threads (``numba.set_num_threads`` sets how many); results do not
-    depend on the thread count.
+    :mod:`sphkit.gravity.tree`). One walk per group of ``group_size``
+    particles, parallel over groups with numba threads
+    (:func:`sphkit.set_threads` sets how many); results do not depend on
+    the thread count.
 
-    Start-up cost: numba is imported and the four kernels compiled on the
-    first call, not at construction (constructing only checks that numba is
+    Start-up cost: numba is imported and the kernels compiled on the first
+    call, not at construction (constructing only checks that numba is
     installed). Measured with benchmarks/bench_gravity.py in a fresh
-    interpreter, first call on N = 1000 (2-core x86-64 VM shared with other
-    jobs, numba 0.68.1, numpy 2.4.6, Python 3.11):
-
-    * empty numba cache (the first run after installing or editing this
-      file): **~19 s of CPU time** compiling -- 16 s wall on a quiet
-      machine, up to 60 s wall when the CPUs were shared 3-4 ways;
-    * filled cache (every later process): **~0.7 s CPU** to import numba
-      and load the kernels (0.5-2.5 s wall), plus ~0.5 s for the
-      ``import sphkit`` that any scene pays.
-
-    :meth:`compile` pays it ahead of time. Per evaluation afterwards (CPU
-    time, both threads together, polytrope planet, theta = 0.5): 0.011 s
-    at N = 10^3, 0.25 s at 10^4, 3.2 s at 10^5 -- an effective N^1.2 over
-    that range, as N log N gives.
+    interpreter, first call on N = 1000 (2-core x86-64 VM, numba 0.68.1,
+    numpy 2.4.6, Python 3.11): with an empty numba cache (the first run
+    after installing or editing this file) ~20 s of compiling, most of it
+    the parallel walk; with the cache filled (every later process) ~1 s to
+    import numba and load the kernels. :meth:`compile` pays it ahead of
+    time. Per evaluation afterwards (wall, both cores, polytrope planet,
+    theta = 0.6): 4.5 ms at N = 10^3, 0.10 s at 10^4, 1.1 s at 10^5.
 
     Momentum is conserved only to the force error (multipole forces are not
     pairwise antisymmetric); use the direct sum where round-off
@@ -428,14 +517,18 @@ class TreeGravity(Gravity):
     G : float
         Gravitational constant, > 0.
     theta : float
-        Opening angle, 0 < theta <= 1.5. Default 0.45: per-particle relative
-        force error below 1e-2 everywhere on a 10^4-particle polytrope
-        (6.1e-3 at worst, 1.3e-3 at the 99th percentile).
+        Opening angle, 0 < theta <= 1.5. Default 0.6: per-particle relative
+        force error 1.5e-3 at the 99th percentile on a 10^4-particle
+        polytrope (5.4e-3 at worst, near the centre where the net force
+        vanishes); 0.45 gives 5.7e-4 (1.7e-3) for about 1.5x the time.
     leaf_size : int
         Largest number of particles in a leaf, >= 1 (default 8).
     quadrupole : bool
         Include the quadrupole term (default True); False gives monopoles
         only (cheaper per node, ~4x larger error at the same theta).
+    group_size : int
+        Particles per group of the walk, consecutive on the Morton curve,
+        >= 1 (default 16, the fastest of 8-64 measured at N = 10^5).
 
     References
     ----------
@@ -444,9 +537,10 @@ class TreeGravity(Gravity):
     J. J., 2007, MNRAS 374, 1347.
     """
 
-    theta: float = attrs.field(default=0.45, validator=_check_theta)
+    theta: float = attrs.field(default=0.6, validator=_check_theta)
     leaf_size: int = attrs.field(default=8, validator=_positive_int)
     quadrupole: bool = attrs.field(default=True, converter=bool)
+    group_size: int = attrs.field(default=16, validator=_positive_int)
 
     def __attrs_post_init__(self):
         # fail at construction, not mid-run, when the optional dependency is missing
@@ -478,11 +572,15 @@ class TreeGravity(Gravity):
         xs = np.ascontiguousarray(x[order])
         ms = np.ascontiguousarray(m[order])
         hs = np.ascontiguousarray(h[order])
-        start, end, first, count, level, cen = k.build(keys, lo, side,
-                                                       int(self.leaf_size), LEVELS)
-        node = k.moments(xs, ms, hs, start, end, level, cen, side, float(self.theta))
-        links = np.stack([first, count, start, end], axis=1)
-        acc, pot = k.walk(xs, ms, hs, links, node, bool(self.quadrupole), 8 * (LEVELS + 2))
+        cap = 2 * (n // int(self.leaf_size)) + 64
+        while True:
+            links, cen = k.build(keys, lo, side, int(self.leaf_size), LEVELS, cap)
+            if links.shape[0]:
+                break
+            cap *= 4
+        node = k.moments(xs, ms, hs, links, cen, side, float(self.theta))
+        acc, pot = k.walk(xs, ms, hs, links, node, int(self.group_size), bool(self.quadrupole),
+                          8 * (LEVELS + 2), 2048)
         G = float(self.G)
         a = np.empty_like(acc)
         a[order] = G * acc
