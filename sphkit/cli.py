@@ -1,4 +1,9 @@
-"""The ``sphkit`` command line: ``list``, ``show NAME``, ``run NAME``."""
+"""The ``sphkit`` command line: ``list``, ``show NAME``, ``run NAME``.
+
+Exit codes of ``run``: 0 verdict ok; 2 verdict suspect (a check failed; 0
+with ``--allow-suspect``); 1 an error (bad input, a failed run); 130
+interrupted.
+"""
 from __future__ import annotations
 
 import argparse
@@ -32,11 +37,14 @@ def run_scenario(name, overrides=None, out=None, progress=True, figures=True, st
     time plus ``snapshot.pvd``, ``run.json`` (resolved parameters, components,
     sphkit version), ``report.json`` and the scenario's figures. A run that
     fails still writes ``report.json`` with its status and keeps every
-    snapshot it finished; the error is re-raised.
+    snapshot it finished; the error is re-raised. The directory is locked
+    while the run uses it and the previous run's files there are removed
+    first (:class:`sphkit.io.outdir.OutputDir`); I/O failures raise
+    :class:`~sphkit.errors.OutputError`.
     """
     from . import __version__
-    from .io.atomic import write_json
-    from .observers import ProgressBar, Recorder, SnapshotObserver
+    from .errors import SphkitError
+    from .io.outdir import OutputDir
     from .scenarios import get_scenario
 
     if threads is not None:
@@ -45,30 +53,48 @@ def run_scenario(name, overrides=None, out=None, progress=True, figures=True, st
     scenario = get_scenario(name)
     params = scenario.resolve(overrides or {})
     out_dir = Path(out) if out else Path("sphkit-output") / name
-    out_dir.mkdir(parents=True, exist_ok=True)
+    with OutputDir(out_dir) as od:
+        try:
+            return _run_in(od, scenario, name, params, progress, figures, stream, engine,
+                           __version__)
+        except OSError as exc:
+            if isinstance(exc, SphkitError):
+                raise
+            raise od.io_error(exc) from None
+
+
+def _run_in(od, scenario, name, params, progress, figures, stream, engine, version):
+    from .io.atomic import write_json
+    from .observers import ProgressBar, Recorder, SnapshotObserver
+
+    out_dir = od.path
     sim = scenario.build(params)
     if engine is not None:
         sim.engine = engine
-    write_json(out_dir / "run.json", {"scenario": name, "sphkit_version": __version__,
+    write_json(out_dir / "run.json", {"scenario": name, "sphkit_version": version,
                                       "parameters": params, "components": sim.describe(),
                                       "n_particles": sim.particles.n,
                                       "python": sys.version.split()[0]})
+    od.record(out_dir / "run.json", out_dir / "report.json", out_dir / "snapshot.pvd")
     recorder = Recorder()
-    observers = [SnapshotObserver(out_dir), recorder]
+    snaps = SnapshotObserver(out_dir)
+    observers = [snaps, recorder]
     stream = stream or sys.stderr
     if progress and (stream is not sys.stderr or stream.isatty()):
         observers.append(ProgressBar(stream=stream))  # not into a log file
     try:
         report = sim.run(scenario.t_end(params), scenario.output_times(params), observers)
     except BaseException as exc:  # Ctrl-C too: the report says how far it got
+        od.record(*snaps.paths)
         rep = getattr(exc, "report", None)
         if rep is not None:
             rep.write_json(out_dir / "report.json")
         raise
+    od.record(*snaps.paths)
     report.write_json(out_dir / "report.json")
-    scenario.analyse(recorder, params, out_dir)
+    od.record(*scenario.analyse(recorder, params, out_dir))
     if figures:
-        scenario.figures(recorder, params, out_dir)
+        od.record(*scenario.figures(recorder, params, out_dir))
     return report, out_dir
 
 
@@ -113,6 +139,8 @@ def main(argv=None) -> int:
     rn.add_argument("--engine", choices=("auto", "numpy", "compiled"), default=None,
                     help="right-hand side: numpy reference path or the compiled engine "
                          "(default auto: compiled from a few hundred particles up)")
+    rn.add_argument("--allow-suspect", action="store_true",
+                    help="exit with 0, not 2, when the run finishes with the verdict 'suspect'")
     rn.add_argument("--threads", type=_threads_arg, default=None, metavar="N",
                     help="threads of the compiled loops (default: SPHKIT_THREADS or every "
                          "core); results do not depend on it")
@@ -152,6 +180,10 @@ def main(argv=None) -> int:
                                        threads=args.threads)
         print(report.table())
         print(f"outputs in {out_dir}/ (open snapshot.pvd in ParaView)")
+        if report.status == "suspect":
+            print(f"sphkit: verdict suspect: failed checks {', '.join(report.failed_checks)} "
+                  "(see the report's checks)", file=sys.stderr)
+            return 0 if args.allow_suspect else 2
         return 0
     except SphkitError as exc:
         print(f"sphkit: error: {exc}", file=sys.stderr)

@@ -16,6 +16,7 @@ __all__ = [
     "ParticleError",
     "ParameterError",
     "NumericalError",
+    "OutputError",
     "TimestepCollapse",
     "ScenarioNotFound",
     "did_you_mean",
@@ -53,6 +54,10 @@ class ScenarioNotFound(SphkitError, KeyError):
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0]) if self.args else ""
+
+
+class OutputError(SphkitError, OSError):
+    """The output directory cannot be used: in use by another run, not writable, full."""
 
 
 class NumericalError(SphkitError, FloatingPointError):

@@ -36,7 +36,15 @@ class RunReport:
         (largest ratio of a fixed step to the step the timestep policy would
         have chosen; above 1 the run is outside the CFL-type limits).
     status : str
-        ``"ok"`` or the message of the error that stopped the run.
+        The verdict (:mod:`sphkit.checks`): ``"ok"`` (every check that
+        applies passed), ``"suspect"`` (the run finished but a check failed:
+        see ``checks``), ``"failed"`` (an error stopped it: see ``error``) or
+        ``"interrupted"`` (Ctrl-C).
+    error : str
+        ``"ExceptionType: message"`` of what stopped a failed or interrupted run.
+    checks : list of dict
+        One per check: ``name``, ``passed`` (True, False, or None when it
+        could not judge), ``value``, ``limit`` and a one-line ``detail``.
     """
 
     scenario: str = ""
@@ -60,6 +68,13 @@ class RunReport:
     components: dict = attrs.field(factory=dict)
     counters: dict = attrs.field(factory=dict)
     status: str = "ok"
+    error: str = ""
+    checks: list = attrs.field(factory=list)
+
+    @property
+    def failed_checks(self) -> list:
+        """Names of the checks that failed."""
+        return [c["name"] for c in self.checks if c["passed"] is False]
 
     @property
     def time_per_step(self) -> float:
@@ -73,6 +88,7 @@ class RunReport:
     def to_dict(self) -> dict:
         d = attrs.asdict(self)
         d["time_per_step"] = self.time_per_step
+        d["failed_checks"] = self.failed_checks
         return d
 
     def write_json(self, path) -> None:
@@ -85,7 +101,9 @@ class RunReport:
         lines = [
             f"run report: {self.scenario or 'simulation'}  ({self.n_particles - self.n_fixed} "
             f"particles{f' + {self.n_fixed} fixed' if self.n_fixed else ''}, {self.dim}D)  "
-            f"status: {self.status}",
+            f"status: {self.status}"
+            + (f" ({', '.join(self.failed_checks)})" if self.status == "suspect" else "")
+            + (f" ({self.error})" if self.error else ""),
             f"  time       t = {self.t_start:.6g} -> {self.t_end:.6g}",
             f"  cost       {self.wall_time:.3f} s wall, {self.steps} steps, "
             f"{self.rhs_evals} rhs evals, {1e3 * self.time_per_step:.3f} ms/step",
@@ -110,6 +128,11 @@ class RunReport:
             lines.insert(2, f"  engine     {txt}")
         for k, v in self.counters.items():
             lines.append(f"  {k:<10} {v}")
+        if self.checks:
+            lines.append("  checks:")
+            mark = {True: "pass", False: "FAIL", None: "n/a "}
+            for c in self.checks:
+                lines.append(f"    {mark[c['passed']]}  {c['name']:<15} {c['detail']}")
         if self.errors:
             fields = [k for k in self.errors[0] if k != "t"]
             lines.append("  L1 error vs reference:")

@@ -59,6 +59,10 @@ class Param:
         except (TypeError, ValueError):
             raise ParameterError(f"parameter {name!r} = {value!r}: expected a value of type "
                                  f"{kind.__name__} (default {self.default!r})") from None
+        if isinstance(value, float) and not value == value or value in (float("inf"),
+                                                                        float("-inf")):
+            raise ParameterError(f"parameter {name!r} = {value!r}: expected a finite number "
+                                 f"(default {self.default!r})")
         if self.choices and value not in self.choices:
             raise ParameterError(f"parameter {name!r} = {value!r}"
                                  f"{did_you_mean(value, self.choices)}; expected one of "

@@ -8,6 +8,7 @@ import attrs
 import numpy as np
 
 from .analysis.errors import l1_error, quadrature_weights
+from .checks import default_checks, verdict
 from .eos import EquationOfState
 from .errors import (NumericalError, ParameterError, TimestepCollapse, did_you_mean,
                      format_indices)
@@ -54,6 +55,10 @@ class Derived:
     omega: np.ndarray | None = None
     n_pairs: int = 0
     failed: np.ndarray | None = None
+    #: the state and masses the evaluation was made at (references, not copies)
+    x: np.ndarray | None = None
+    v: np.ndarray | None = None
+    m: np.ndarray | None = None
 
 
 def _check_finite(t, x, v, u, where):
@@ -140,6 +145,7 @@ class Simulation:
     engine: str = attrs.field(default="auto")
     reference: Callable | None = None
     name: str = ""
+    checks: list = attrs.field(factory=default_checks, converter=list)
     t: float = 0.0
 
     # run-time state, not parameters
@@ -274,7 +280,7 @@ class Simulation:
         self._h_failures += dens.failed.size
         self.last = Derived(rho=rho, p=pr, cs=cs, h=h, vsig=vsig, a=a, dudt=dudt, u=u,
                             phi=phi, omega=dens.omega, n_pairs=n_pairs,
-                            failed=dens.failed)
+                            failed=dens.failed, x=x, v=v, m=p.m)
         self._last_current = x is p.x and v is p.v and u is p.u
         return a, dudt
 
@@ -344,10 +350,16 @@ class Simulation:
             raise NumericalError(
                 f"t = {self.t:.6g}: internal energy went negative (u = {p.u[idx[0]]:.3e}) at "
                 f"particle(s) {format_indices(idx)} after step {self.steps}; expected u >= 0 "
-                + ("(the fixed dt is too large: take a smaller one or dt = adaptive)"
-                   if self._fixed_over > 0 else
-                   "(add the 'energy' timestep constraint or lower the Courant number)"),
-                t=self.t, field="u", indices=idx)
+                + self._u_hint(), t=self.t, field="u", indices=idx)
+
+    def _u_hint(self) -> str:
+        if self._fixed_over > 0:
+            return ("(the fixed dt is up to %.1fx the timestep policy's step: take a smaller one or an "
+                    "adaptive step)" % self._fixed_over)
+        from .timestep import EnergyCriterion
+        if not any(isinstance(c, EnergyCriterion) for c in self.timestep.constraints):
+            return "(add the EnergyCriterion timestep constraint or lower the Courant number)"
+        return "(lower the Courant number or the energy criterion's C)"
 
     # ------------------------------------------------------------------ diagnostics
     def refresh(self):
@@ -438,6 +450,9 @@ class Simulation:
             self.refresh()
             c0 = self.conserved()
             self._record(report, c0)
+            for chk in self.checks:
+                chk.start(self)
+                chk.observe(self)
             for ob in self._observers:
                 ob.start(self)
             for ob in self._observers:
@@ -447,18 +462,29 @@ class Simulation:
                 self.t = t_out
                 self.refresh()
                 self._record(report, c0)
+                for chk in self.checks:
+                    chk.observe(self)
                 for ob in self._observers:
                     ob.observe(self)
         except BaseException as exc:
-            report.status = f"failed: {type(exc).__name__}: {exc}"
+            report.status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+            report.error = f"{type(exc).__name__}: {exc}"
             self._finish(report, wall0, steps0, evals0)
             try:
                 exc.report = report
             except AttributeError:  # pragma: no cover - exotic exception types
                 pass
             raise
-        self._finish(report, wall0, steps0, evals0)
+        self._finish(report, wall0, steps0, evals0, judge=True)
         return report
+
+    def fixed_step_factor(self) -> float | None:
+        """A fixed step over the policy's step at the last evaluation (None if adaptive)."""
+        dt = getattr(self.integrator, "dt", None)
+        if dt is None or self.last is None:
+            return None
+        advice = self.timestep.propose(self.last, movable=~self.particles.fixed).dt
+        return float(dt / advice) if advice > 0 else None
 
     def _record(self, report, c0):
         c = self.conserved()
@@ -487,7 +513,7 @@ class Simulation:
         if err is not None:
             report.errors.append(err)
 
-    def _finish(self, report, wall0, steps0, evals0):
+    def _finish(self, report, wall0, steps0, evals0, judge=False):
         report.wall_time = time.perf_counter() - wall0
         report.steps = self.steps - steps0
         report.rhs_evals = self.rhs_evals - evals0
@@ -500,6 +526,10 @@ class Simulation:
             report.counters["fixed_dt/policy_dt"] = round(self._fixed_over, 3)
         if self._engine is not None:
             report.counters["neighbour_list_builds"] = self._engine.rebuilds
+        if judge:
+            results = [chk.evaluate(self, report) for chk in self.checks]
+            report.checks = [r.to_dict() for r in results]
+            report.status = verdict(results)
         for ob in self._observers:
             ob.finish(self, report)
 

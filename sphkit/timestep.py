@@ -14,8 +14,8 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["Constraint", "CFL", "ForceCriterion", "EnergyCriterion", "TimestepPolicy",
-           "StepInfo"]
+__all__ = ["Constraint", "CFL", "ForceCriterion", "EnergyCriterion", "Approach",
+           "TimestepPolicy", "StepInfo"]
 
 
 def _courant(instance, attribute, value):
@@ -94,6 +94,60 @@ class EnergyCriterion(Constraint):
         falling = du < 0
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(falling, self.C * state.u / np.where(falling, -du, 1.0), np.inf)
+
+
+@attrs.define(frozen=True, eq=False)
+class Approach(Constraint):
+    r"""Close-encounter limit between bodies that do not yet touch.
+
+    The local constraints see only neighbours: two bodies approaching
+    across empty space can pass through each other in one step, each
+    step longer than a crossing, with every constraint satisfied. For
+    bodies labelled by ``bodies`` (an integer per particle), with centres
+    of mass :math:`\mathbf X_a`, velocities :math:`\mathbf V_a` and radii
+    :math:`R_a` (the farthest particle from the centre), every pair that
+    closes at speed :math:`w = -\hat{\mathbf d}\cdot(\mathbf V_a - \mathbf V_b) > 0`
+    limits the step of its particles to
+
+    .. math:: dt = C\,\max(d - R_a - R_b,\ h_{min}) / w
+
+    so the gap closes by at most a fraction C of itself per step, and by
+    at most C h_min once the bodies touch. Bodies moving apart do not
+    constrain the step.
+    """
+
+    name: ClassVar[str] = "approach"
+    bodies: np.ndarray = attrs.field(converter=lambda b: np.asarray(b, dtype=np.int64))
+    C: float = attrs.field(default=0.3, validator=_courant)
+
+    def per_particle(self, state):
+        x, v, m, h = state.x, state.v, state.m, state.h
+        out = np.full(h.shape, np.inf)
+        if x is None or v is None or m is None:
+            return out
+        labels = np.unique(self.bodies)
+        com, vel, rad = [], [], []
+        for b in labels:
+            sel = self.bodies == b
+            w = m[sel] / m[sel].sum()
+            c = w @ x[sel]
+            com.append(c)
+            vel.append(w @ v[sel])
+            rad.append(float(np.sqrt(((x[sel] - c) ** 2).sum(axis=1).max())))
+        hmin = float(h.min())
+        for ia in range(len(labels)):
+            for ib in range(ia + 1, len(labels)):
+                d = com[ib] - com[ia]
+                dist = float(np.sqrt(d @ d))
+                if dist == 0.0:
+                    continue
+                closing = -float(d @ (vel[ib] - vel[ia])) / dist
+                if closing <= 0.0:
+                    continue
+                dt = self.C * max(dist - rad[ia] - rad[ib], hmin) / closing
+                sel = (self.bodies == labels[ia]) | (self.bodies == labels[ib])
+                out[sel] = np.minimum(out[sel], dt)
+        return out
 
 
 def _default_constraints():

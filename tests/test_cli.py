@@ -182,12 +182,14 @@ def test_failing_run_keeps_finished_snapshots(tmp_path):
     proc = sphkit_cli("run", "shock-tube", "--set", "integrator=euler", "--set", "dt=0.01",
                       "--out", str(out), "--no-progress", cwd=tmp_path)
     assert proc.returncode == 1
-    assert proc.stderr.startswith("sphkit: error: t = 0.07")
+    # warned before the run (dt 4.2x the policy's step), then stopped with the error
+    assert proc.stderr.startswith("sphkit: the fixed step dt = 0.01 is 4.2x the timestep policy")
+    assert "\nsphkit: error: t = 0.07" in proc.stderr
     assert "internal energy went negative" in proc.stderr
     assert re.search(r"particle\(s\) \[\d+", proc.stderr)
     assert "Traceback" not in proc.stderr
     rep = json.loads((out / "report.json").read_text())
-    assert rep["status"].startswith("failed: NumericalError")
+    assert rep["status"] == "failed" and rep["error"].startswith("NumericalError")
     assert rep["t_end"] == pytest.approx(0.07)
     assert rep["steps"] == 7
     assert [e["t"] for e in rep["errors"]] == pytest.approx([0.0, 0.05])

@@ -136,7 +136,7 @@ def test_sod_with_a_huge_step_raises_not_nan(integrator):
     assert str(int(err.indices[0])) in str(err), str(err)
     assert "u >= 0" in str(err)
     # the report rides along and says the run failed
-    assert err.report.status.startswith("failed: NumericalError")
+    assert err.report.status == "failed" and err.report.error.startswith("NumericalError")
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")

@@ -35,7 +35,7 @@ MYTUBE = textwrap.dedent('''
     from sphkit.scenarios import Param
     from sphkit_sod import ShockTube
 
-    _NEW = dict(preset="sod", x_min=-0.5, x_max=0.5, n_left=40, h=0.0,
+    _NEW = dict(preset="sod", x_min=-0.5, x_max=0.5, n_left=64, h=0.0,
                 integrator="leapfrog", dt=0.0, t_end=0.1, n_outputs=2)
 
 
@@ -121,7 +121,7 @@ def test_plugin_show_and_run(plugin, tmp_path):
     assert [e["t"] for e in report["errors"]] == pytest.approx([0.0, 0.05, 0.1])
     assert 0 < report["errors"][-1]["rho"] < 0.05  # coarse, but the Sod solution
     run = json.loads((out / "run.json").read_text())
-    assert run["parameters"]["n_left"] == 40 and run["parameters"]["preset"] == "sod"
+    assert run["parameters"]["n_left"] == 64 and run["parameters"]["preset"] == "sod"
     pvd = ET.parse(out / "snapshot.pvd").getroot()
     files = [d.get("file") for d in pvd.iter("DataSet")]
     assert files == [f"snapshot_{k:04d}.vtu" for k in range(3)]

@@ -164,7 +164,7 @@ def test_liu_liu_adaptive_h_too_large_fixed_dt_stops_cleanly():
     assert err.indices.size > 0
     assert str(int(err.indices[0])) in str(err)
     assert err.t < 0.05
-    assert err.report.status.startswith("failed: NumericalError")
+    assert err.report.status == "failed" and err.report.error.startswith("NumericalError")
     p = sim.particles
     for a in (p.x, p.v, p.u, p.h):
         assert np.isfinite(a).all()

@@ -17,6 +17,7 @@ import hashlib
 import json
 import logging
 import os
+import zipfile
 from pathlib import Path
 
 import attrs
@@ -153,7 +154,13 @@ def _load(path: Path, spec: PlanetSpec, settings: dict | None = None):
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             arrays = {k: np.array(z[k]) for k in _ARRAYS}
-    except (OSError, ValueError, KeyError, EOFError):  # missing, truncated, foreign
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        # truncated (a run killed while another wrote it) or foreign: rebuild it
+        _log.warning(
+            "cache entry %s is damaged (%s: %s); relaxing the planet again",
+            path, type(exc).__name__, exc)
         return None
     if (meta.get("spec") != attrs.asdict(spec) or meta.get("settings") != settings
             or arrays["m"].shape != (spec.n,)):

@@ -114,14 +114,25 @@ class _PlanetBase(Scenario):
         info.pop("history", None)
         return planet.scaled(M, R, G), info
 
-    def simulation(self, params, particles, name):
-        """CubicSpline(3), IdealGas(2), MonaghanViscosity, AdaptiveH, Leapfrog, gravity."""
+    def simulation(self, params, particles, name, extra=()):
+        """CubicSpline(3), IdealGas(2), MonaghanViscosity, AdaptiveH, Leapfrog, gravity.
+
+        ``extra``: further timestep constraints (the collision's Approach).
+        Checks: energy drift at most 1e-3 (the leapfrog with the softening's
+        grad-h terms keeps 3e-5 on the default collision); up to 10 % of the
+        particles may be isolated (ejecta in vacuum are physical).
+        """
+        from sphkit.checks import EnergyDrift, Isolated
+
         policy = TimestepPolicy(constraints=(CFL(params["cfl"]), ForceCriterion(),
-                                             EnergyCriterion()))
-        return planet_simulation(particles, G=self._G(params), eta=params["eta"],
-                                 eos=IdealGas(gamma=2.0), gravity=params["gravity"],
-                                 name=name, alpha=params["alpha"], beta=params["beta"],
-                                 timestep=policy)
+                                             EnergyCriterion()) + tuple(extra))
+        sim = planet_simulation(particles, G=self._G(params), eta=params["eta"],
+                                eos=IdealGas(gamma=2.0), gravity=params["gravity"],
+                                name=name, alpha=params["alpha"], beta=params["beta"],
+                                timestep=policy)
+        sim.checks = [c for c in sim.checks if not isinstance(c, (EnergyDrift, Isolated))]
+        sim.checks += [EnergyDrift(limit=1e-3), Isolated(fraction=0.1)]
+        return sim
 
     def check(self, params):
         if params["n"] < 8:
@@ -253,7 +264,9 @@ class PlanetCollision(_PlanetBase):
                                 "start_separation": float(app.r[0]),
                                 "eccentricity": app.eccentricity,
                                 "periapsis": app.periapsis}}
-        return self.simulation(params, parts, self.name)
+        from sphkit.timestep import Approach
+
+        return self.simulation(params, parts, self.name, extra=(Approach(body, C=params["cfl"]),))
 
     def analyse(self, recorder, params, directory):
         """analysis.json: the remnant, ejecta and spin at every output time."""

@@ -5,6 +5,7 @@ import numpy as np
 
 from sphkit import (IdealGas, MonaghanViscosity, Particles, Simulation, TimestepPolicy,
                     get_kernel, get_integrator)
+from sphkit.checks import Check
 from sphkit.errors import ParameterError, did_you_mean
 from sphkit.scenarios import Param, Scenario
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
@@ -21,6 +22,10 @@ PRESETS = {
     "toro4": ((1.0, 0.0, 0.01), (1.0, 0.0, 100.0)),
     "toro5": ((5.99924, 19.5975, 460.894), (5.99242, -6.19633, 46.0950)),
 }
+
+
+#: fewest particles on either side of the membrane
+MIN_PER_SIDE = 8
 
 
 def _common_params(**defaults):
@@ -109,13 +114,49 @@ class ShockTube(Scenario):
         if not params["x_min"] < params["x0"] < params["x_max"]:
             raise ParameterError(f"need x_min < x0 < x_max; got {params['x_min']}, "
                                  f"{params['x0']}, {params['x_max']}")
-        if params["n_left"] < 4:
-            raise ParameterError(f"n_left = {params['n_left']}; expected >= 4")
+        if params["n_left"] < MIN_PER_SIDE:
+            raise ParameterError(f"n_left = {params['n_left']}; expected >= {MIN_PER_SIDE} "
+                                 "(fewer cannot resolve a Riemann fan)")
         if params["dt"] < 0:
             raise ParameterError(f"dt = {params['dt']}; expected >= 0 (0 = adaptive)")
         if params["h"] < 0 or params["h_factor"] <= 0:
             raise ParameterError(f"h = {params['h']}, h_factor = {params['h_factor']}; "
                                  "expected h >= 0 and h_factor > 0")
+        self._check_resolution(params)
+
+    def _check_resolution(self, params):
+        """Enough particles on each side, and an h that makes them interact."""
+        dxl, dxr = self.spacing(params)
+        nr = int(round((params["x_max"] - params["x0"]) / dxr))
+        if nr < MIN_PER_SIDE:
+            (rl, _, _), (rr, _, _) = self.states(params)
+            need = int(np.ceil(MIN_PER_SIDE * (params["x0"] - params["x_min"])
+                               / (params["x_max"] - params["x0"]) * rl / rr))
+            raise ParameterError(
+                f"n_left = {params['n_left']} leaves {nr} particle(s) right of the membrane "
+                f"(equal masses, density ratio {rl / rr:.3g}); expected >= {MIN_PER_SIDE} "
+                f"on each side: n_left >= {need}")
+        support = get_kernel(params["kernel"], 1).support
+        dx = max(dxl, dxr)
+        if params["smoothing"] == "constant" and params["h"] > 0:
+            h = params["h"]
+            if support * h < 2.0 * dx:
+                raise ParameterError(
+                    f"h = {h:g} is below the particle spacing: with the {params['kernel']} "
+                    f"kernel (support {support:g}h) a particle reaches fewer than 2 "
+                    f"neighbours a side where the spacing is {dx:.3g}; expected "
+                    f"h >= {2.0 * dx / support:.3g}, e.g. h = {2.0 * dx:.3g} (twice the "
+                    "coarser spacing) or h = 0 (h_factor times it)")
+        h = (params["h"] or params["h_factor"] * dx) if params["smoothing"] == "constant" \
+            else params["h_factor"] * dx
+        length = params["x_max"] - params["x_min"]
+        if 2.0 * support * h > 0.5 * length:
+            raise ParameterError(
+                f"h = {h:g}: the kernel reaches {support * h:g} each way, more than a "
+                f"quarter of the tube ({length:g} long), so every particle would see most "
+                f"of the others (and the buffers grow with h); expected h <= "
+                f"{length / (8.0 * support):.3g}, e.g. h = {2.0 * dx:.3g} (twice the coarser "
+                "spacing)")
 
     def spacing(self, params):
         (rl, _, _), (rr, _, _) = self.states(params)
@@ -185,7 +226,27 @@ class ShockTube(Scenario):
                          viscosity=MonaghanViscosity(alpha=params["alpha"], beta=params["beta"]),
                          integrator=integrator, timestep=policy, smoothing=smoothing,
                          reference=self.reference_function(params), name=self.name)
+        sim.checks.append(RiemannEnds(self, params))
         return sim
+
+    def end_reach(self, params, t, h_max):
+        """How far the tube's ends have disturbed the gas by time ``t``: ``(x_left, x_right)``.
+
+        The reference holds in ``x_left < x < x_right``. Frozen buffers move
+        with the far states (velocity ``v_l``, ``v_r``) and act on the gas as
+        more gas of that state would, until a wave from the membrane reaches
+        them: their inner edges, less one kernel reach, bound the undisturbed
+        gas. Open ends launch a rarefaction at once, whose head runs in at
+        ``v + c`` (``v - c`` on the right); two kernel reaches of margin there.
+        """
+        (rl, vl, pl), (rr, vr, pr) = self.states(params)
+        g = params["gamma"]
+        cl, cr = np.sqrt(g * pl / rl), np.sqrt(g * pr / rr)
+        reach = get_kernel(params["kernel"], 1).support * h_max
+        if params["buffer"]:
+            return params["x_min"] + vl * t + reach, params["x_max"] + vr * t - reach
+        hs = 2.0 * reach
+        return (params["x_min"] + (vl + cl) * t + hs, params["x_max"] + (vr - cr) * t - hs)
 
     def solver(self, params):
         from sphkit.analysis.riemann import ExactRiemannSolver
@@ -194,27 +255,21 @@ class ShockTube(Scenario):
         return ExactRiemannSolver(left, right, gamma=params["gamma"], x0=params["x0"])
 
     def reference_function(self, params):
-        """Exact solution at the particles; NaN where the tube's open ends reach.
+        """Exact solution at the particles; NaN where the tube's ends have reached.
 
-        Without buffer particles the free ends launch rarefactions of their
-        own that the infinite-tube Riemann solution does not contain; the
-        reference is then defined only where they cannot have arrived:
-        farther than ``c t + 2 support h`` from an end.
+        The infinite-tube Riemann solution holds only where no disturbance
+        from the ends has arrived (:meth:`end_reach`): with open ends the
+        free surfaces launch rarefactions of their own; frozen buffers hold
+        the far states, which is right only until a wave reaches them.
         """
         solver = self.solver(params)
-        (rl, vl, pl), (rr, vr, pr) = self.states(params)
-        g = params["gamma"]
-        cl, cr = np.sqrt(g * pl / rl), np.sqrt(g * pr / rr)
-        xmin, xmax, buffered = params["x_min"], params["x_max"], params["buffer"]
-        support = get_kernel(params["kernel"], 1).support
 
         def reference(t, particles):
             x = particles.x[:, 0]
             out = solver.sample(x, t)
-            if not buffered:
-                hs = support * float(particles.h.max())
-                bad = (x < xmin + (cl + abs(vl)) * t + 2 * hs) | \
-                      (x > xmax - (cr + abs(vr)) * t - 2 * hs)
+            xl, xr = self.end_reach(params, t, float(particles.h.max()))
+            bad = (x < xl) | (x > xr)
+            if bad.any():
                 out = {k: np.where(bad, np.nan, np.asarray(val, float)) for k, val in out.items()}
             return out
 
@@ -226,6 +281,42 @@ class ShockTube(Scenario):
         path = shock_tube_figure(recorder, self.solver(params), directory,
                                  title=self.name if params["preset"] == "custom" else f"{self.name}: {params['preset']}")
         return [path]
+
+
+class RiemannEnds(Check):
+    """The Riemann fan stays clear of the ends' disturbance up to the end time.
+
+    Fails when a wave of the exact solution (its fastest left- and
+    right-going speeds, :meth:`ExactRiemannSolver.wave_speeds`) meets the
+    zone the tube's ends have disturbed (:meth:`ShockTube.end_reach`) before
+    the run's end: the particles there no longer follow a Riemann problem,
+    and the reference is masked from there on. A longer tube (x_min, x_max)
+    or an earlier t_end clears it.
+    """
+
+    name = "riemann-ends"
+
+    def __init__(self, scenario, params):
+        self.scenario, self.params = scenario, params
+
+    def evaluate(self, sim, report):
+        t = report.t_end
+        speeds = self.scenario.solver(self.params).wave_speeds().values()
+        x0 = self.params["x0"]
+        fan_l, fan_r = x0 + min(speeds) * t, x0 + max(speeds) * t
+        xl, xr = self.scenario.end_reach(self.params, t, float(sim.particles.h.max()))
+        room = min(fan_l - xl, xr - fan_r)
+        ok = room >= 0.0
+        if ok:
+            detail = (f"waves span [{fan_l:.3g}, {fan_r:.3g}] at t = {t:.4g}, inside the "
+                      f"undisturbed [{xl:.3g}, {xr:.3g}]")
+        else:
+            side = "left" if fan_l - xl < xr - fan_r else "right"
+            detail = (f"at t = {t:.4g} the waves span [{fan_l:.3g}, {fan_r:.3g}] but the "
+                      f"{side} end has disturbed the gas up to "
+                      f"{xl if side == 'left' else xr:.3g}: lengthen the tube (x_min, x_max) "
+                      "or end earlier")
+        return self._result(ok, room, 0.0, detail)
 
 
 class LiuLiuShockTube(ShockTube):

@@ -1,0 +1,226 @@
+r"""Run checks: the named tests behind a run's verdict.
+
+A run ends with a verdict (:attr:`sphkit.RunReport.status`):
+
+``ok``
+    every check that applies passed;
+``suspect``
+    the run finished but at least one check failed -- the report names them
+    (``RunReport.checks``) and ``sphkit run`` exits with code 2;
+``failed``
+    an error stopped the run (``RunReport.error`` says which); exit code 1;
+``interrupted``
+    the user stopped it (Ctrl-C); exit code 130.
+
+Each check is cheap (it reads what the run has already computed), has one
+documented threshold, and says ``passed`` (True / False) or ``None`` when it
+could not judge (e.g. energy with moving walls). A scene declares the checks
+that apply to it: :attr:`Simulation.checks` starts as
+:func:`default_checks` and a scenario may add its own (the shock tube adds
+:class:`sphkit_sod.shocktube.RiemannEnds`) or change a threshold.
+
+Built in (thresholds are attributes):
+
+``energy``
+    largest relative drift of the total energy over the outputs
+    (:attr:`RunReport.energy_drift`) at most ``limit`` (1e-2). A symplectic
+    or high-order integrator at its stable step stays far below it (the Sod
+    tube: 2e-4, the planet collision: 3e-5); forward Euler does not.
+``fixed-step``
+    a fixed step at most ``limit`` (3.0) times the step the timestep policy
+    would have chosen (:attr:`RunReport.counters` ``fixed_dt/policy_dt``).
+    The policy's step carries a safety factor (Courant number 0.3, where the
+    explicit schemes' own limit is near 1), so up to 3x it stays in the
+    stable range: the course report's RK4 tube runs at 2.3x with the same
+    errors as at an adaptive step; Toro's tests at 4-10x do not. Also
+    checked before the run starts (a warning with the factor and, for a
+    step far below it, the number of steps it would take).
+``reference-jump``
+    the L1 error against the reference may grow between two outputs at most
+    ``factor`` (4) times faster than in proportion to time: a jump means
+    something the reference does not contain (a boundary, a wave from
+    outside) has reached the particles.
+``isolated``
+    at every output at most ``fraction`` (1 %) of the moving particles are
+    isolated: their density is within 10 % of their own self-contribution
+    :math:`m_i W(0, h_i)`, i.e. no neighbour contributes. Such particles do
+    not take part in the hydrodynamics (h far below the spacing, or ejecta
+    flying off into vacuum).
+"""
+from __future__ import annotations
+
+import math
+
+import attrs
+import numpy as np
+
+__all__ = ["Check", "CheckResult", "EnergyDrift", "FixedStep", "ReferenceJump", "Isolated",
+           "default_checks", "verdict"]
+
+
+@attrs.frozen
+class CheckResult:
+    """Outcome of one check: ``passed`` is True, False, or None (not judged)."""
+
+    name: str
+    passed: bool | None
+    value: float | None
+    limit: float | None
+    detail: str
+
+    def to_dict(self) -> dict:
+        return attrs.asdict(self)
+
+
+class Check:
+    """A named test of a finished run. Subclass and implement :meth:`evaluate`.
+
+    :meth:`observe` is called at every output time (the particles and the
+    last right-hand side are current) and :meth:`evaluate` once at the end
+    with the report; both must be cheap.
+    """
+
+    name = "check"
+
+    def start(self, sim) -> None:
+        """Called before the run; a check may warn here (default: nothing)."""
+
+    def observe(self, sim) -> None:
+        """Called at every output time (default: nothing)."""
+
+    def evaluate(self, sim, report) -> CheckResult:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _result(self, passed, value, limit, detail):
+        return CheckResult(self.name, None if passed is None else bool(passed),
+                           None if value is None else float(value),
+                           None if limit is None else float(limit), detail)
+
+
+@attrs.define
+class EnergyDrift(Check):
+    """Relative drift of the total energy at most ``limit``."""
+
+    limit: float = 1e-2
+    name = "energy"
+
+    def evaluate(self, sim, report):
+        d = report.energy_drift
+        if not d == d:
+            return self._result(None, None, self.limit,
+                                "not judged: moving wall particles do work on the fluid")
+        ok = d <= self.limit
+        return self._result(ok, d, self.limit,
+                            f"energy drift {d:.2e} {'<=' if ok else '>'} {self.limit:g}"
+                            + ("" if ok else f" ({sim.integrator.__class__.__name__}: take a "
+                               "smaller step or a conservative integrator such as leapfrog)"))
+
+
+@attrs.define
+class FixedStep(Check):
+    """A fixed step at most ``limit`` times the policy's step."""
+
+    limit: float = 3.0
+    name = "fixed-step"
+
+    def start(self, sim):
+        import logging
+
+        over = sim.fixed_step_factor()
+        if over is None:
+            return
+        log = logging.getLogger("sphkit")
+        if over > self.limit:
+            log.warning("the fixed step dt = %.3g is %.1fx the timestep policy's step at "
+                        "the start (%.3g; the limit is %gx); the run may be unstable or "
+                        "wrong", sim.integrator.dt, over, sim.integrator.dt / over, self.limit)
+        steps = (sim.t_end - sim.t) / sim.integrator.dt
+        if steps > 1e6:
+            log.warning("the fixed step dt = %.3g takes %.3g steps to t = %.6g "
+                        "(%.0fx more than the timestep policy's step needs)", sim.integrator.dt, steps,
+                        sim.t_end, 1.0 / over)
+
+    def evaluate(self, sim, report):
+        f = report.counters.get("fixed_dt/policy_dt")
+        if f is None:
+            return self._result(True, None, self.limit, "adaptive step")
+        ok = f <= self.limit
+        return self._result(ok, f, self.limit,
+                            f"fixed step up to {f:.2f}x the timestep policy's step"
+                            + ("" if ok else f" (over {self.limit:g}x: take an adaptive "
+                               "step or a smaller dt)"))
+
+
+@attrs.define
+class ReferenceJump(Check):
+    """L1 error growth between outputs at most ``factor`` x the growth of time."""
+
+    factor: float = 4.0
+    name = "reference-jump"
+
+    def evaluate(self, sim, report):
+        errs = [e for e in report.errors if e.get("t", 0.0) > report.t_start]
+        if len(errs) < 2:
+            return self._result(None, None, self.factor,
+                                "not judged: fewer than two outputs with a reference")
+        worst, where = 0.0, ""
+        for a, b in zip(errs, errs[1:]):
+            dt_ratio = (b["t"] - report.t_start) / (a["t"] - report.t_start)
+            for k, vb in b.items():
+                va = a.get(k)
+                if k == "t" or va is None or not (va > 0) or not (vb == vb):
+                    continue
+                r = (vb / va) / dt_ratio
+                if r > worst:
+                    worst, where = r, f"L1({k}) {va:.3g} at t = {a['t']:.4g} -> {vb:.3g} at t = {b['t']:.4g}"
+        if not worst:
+            return self._result(None, None, self.factor, "not judged: no non-zero errors")
+        ok = worst <= self.factor
+        return self._result(ok, worst, self.factor,
+                            f"largest error growth {worst:.2f}x that of time"
+                            + ("" if ok else f": {where} (something outside the reference, "
+                               "e.g. the domain's ends, reached the particles)"))
+
+
+@attrs.define
+class Isolated(Check):
+    """At most ``fraction`` of the moving particles without neighbours at any output."""
+
+    fraction: float = 0.01
+    _worst: int = attrs.field(default=0, init=False)
+    _first: list = attrs.field(factory=list, init=False)
+    _t: float = attrs.field(default=math.nan, init=False)
+    name = "isolated"
+
+    def start(self, sim):
+        self._worst, self._first, self._t = 0, [], math.nan
+
+    def observe(self, sim):
+        p = sim.particles
+        if sim.last is None:
+            return
+        self_rho = p.m * sim.kernel.w0(p.h)
+        lone = np.flatnonzero((p.rho <= 1.1 * self_rho) & ~p.fixed)
+        if lone.size > self._worst:
+            self._worst, self._first, self._t = int(lone.size), lone[:5].tolist(), sim.t
+
+    def evaluate(self, sim, report):
+        n = max(int((~sim.particles.fixed).sum()), 1)
+        frac = self._worst / n
+        ok = frac <= self.fraction
+        detail = (f"at most {self._worst} of {n} moving particles isolated"
+                  + (f" (t = {self._t:.4g}, e.g. {self._first})" if self._worst else ""))
+        if not ok:
+            detail += (f"; over {self.fraction:.0%}: their h is below the particle "
+                       "spacing or they left the fluid")
+        return self._result(ok, frac, self.fraction, detail)
+
+
+def default_checks() -> list:
+    """The checks every run gets unless its scene changes them."""
+    return [EnergyDrift(), FixedStep(), ReferenceJump(), Isolated()]
+
+
+def verdict(results) -> str:
+    """``"ok"`` if no check failed, else ``"suspect"``."""
+    return "suspect" if any(r.passed is False for r in results) else "ok"

@@ -1,0 +1,243 @@
+"""Run verdicts: each check fails on the case it exists for and passes on a sound run.
+
+The cases are those a user meets (issue: stiff and extreme cases): forward
+Euler on Sod, Toro's test 5 on a tube too short for its bulk flow, a fixed
+step over the stability limit, particles that never meet a neighbour, and
+set-ups that cannot give a meaningful answer (refused before any compute).
+"""
+from __future__ import annotations
+
+import logging
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sphkit import (ConstantH, CubicSpline, IdealGas, Leapfrog, Particles, ParameterError,
+                    RunReport, Simulation, get_scenario)
+from sphkit.checks import EnergyDrift, FixedStep, Isolated, ReferenceJump, verdict
+
+
+def run(name, overrides=None):
+    sc = get_scenario(name)
+    params = sc.resolve(overrides or {})
+    sim = sc.build(params)
+    report = sim.run(sc.t_end(params), sc.output_times(params))
+    return sim, report
+
+
+def by_name(report):
+    return {c["name"]: c for c in report.checks}
+
+
+# ----------------------------------------------------------------------
+# sound runs pass every check
+# ----------------------------------------------------------------------
+def test_sod_default_checks_all_pass():
+    sim, rep = run("sod", {"n_left": 160})
+    c = by_name(rep)
+    assert set(c) == {"energy", "fixed-step", "reference-jump", "isolated", "riemann-ends"}
+    assert rep.status == "ok" and rep.failed_checks == []
+    assert all(v["passed"] is True for v in c.values()), c
+    assert c["energy"]["value"] < 1e-3          # leapfrog at its adaptive step
+    assert c["isolated"]["value"] == 0.0
+
+
+def test_course_report_tube_rk4_fixed_step_is_within_limit():
+    """The course report's RK4 step (dt = 0.005) is 2.3x the policy's step: stable, ok."""
+    sim, rep = run("shock-tube", {"t_end": 0.1})
+    c = by_name(rep)["fixed-step"]
+    print(c)
+    assert 1.0 < c["value"] <= 3.0 and c["passed"] is True
+    assert rep.status == "ok"
+
+
+# ----------------------------------------------------------------------
+# each check fails where it should
+# ----------------------------------------------------------------------
+def test_euler_energy_drift_is_suspect():
+    sim, rep = run("sod", {"n_left": 160, "integrator": "euler"})
+    c = by_name(rep)["energy"]
+    print(c)
+    assert rep.status == "suspect" and "energy" in rep.failed_checks
+    assert c["value"] > 0.05 and "Euler" in c["detail"]
+
+
+def test_toro5_on_short_tube_is_suspect_and_masked():
+    """Toro 5's left gas (v = 19.6) runs out of the half-metre tube: the check says so,
+    and the reference is masked where the buffers' disturbance has reached."""
+    sim, rep = run("sod", {"preset": "toro5", "n_left": 160})
+    c = by_name(rep)["riemann-ends"]
+    print(c)
+    assert rep.status == "suspect" and "riemann-ends" in rep.failed_checks
+    assert c["passed"] is False and "left end" in c["detail"]
+    sc = get_scenario("sod")
+    params = sc.resolve({"preset": "toro5", "n_left": 160})
+    ref = sc.reference_function(params)(params["t_end"], sim.particles)
+    x = sim.particles.x[:, 0]
+    xl, xr = sc.end_reach(params, params["t_end"], float(sim.particles.h.max()))
+    inside = (x > xl) & (x < xr)
+    assert xl > params["x_min"] + 0.5 and xr < params["x_max"] - 0.1   # both buffers moved in
+    assert np.all(np.isnan(ref["rho"][~inside])) and np.all(np.isfinite(ref["rho"][inside]))
+
+
+def test_riemann_ends_pass_when_waves_stay_inside():
+    sim, rep = run("sod", {"n_left": 80, "t_end": 0.05})
+    assert by_name(rep)["riemann-ends"]["passed"] is True
+
+
+def test_fixed_step_over_limit_warns_before_and_fails(caplog):
+    """dt = 0.02 on the course report's tube is ~9x the policy's step."""
+    with caplog.at_level(logging.WARNING, logger="sphkit"):
+        try:
+            sim, rep = run("shock-tube", {"dt": 0.02, "t_end": 0.04})
+        except Exception as exc:   # an unstable step may also stop with a NumericalError
+            rep = exc.report
+    assert any("timestep policy" in r.getMessage() for r in caplog.records)
+    c = by_name(rep)["fixed-step"] if rep.checks else None
+    if rep.status != "failed":
+        print(c)
+        assert rep.status == "suspect" and c["passed"] is False and c["value"] > 3.0
+
+
+def test_tiny_fixed_step_warns_with_step_count(caplog):
+    sc = get_scenario("shock-tube")
+    params = sc.resolve({"dt": 1e-9, "t_end": 0.05})
+    sim = sc.build(params)
+    sim.t_end = 0.05
+    sim.refresh()
+    with caplog.at_level(logging.WARNING, logger="sphkit"):
+        FixedStep().start(sim)
+    msg = " ".join(r.getMessage() for r in caplog.records)
+    assert "5e+07 steps" in msg
+
+
+def test_isolated_particles_are_suspect():
+    """Constant h far below the spacing (set up by hand: the scenarios refuse it)."""
+    n = 50
+    x = np.linspace(0, 1, n)[:, None]
+    p = Particles(x=x, v=np.zeros((n, 1)), m=np.full(n, 1.0 / n), u=np.ones(n),
+                  h=np.full(n, 1e-4))
+    sim = Simulation(particles=p, kernel=CubicSpline(dim=1), eos=IdealGas(1.4),
+                     integrator=Leapfrog(), smoothing=ConstantH())
+    rep = sim.run(0.01)
+    c = by_name(rep)["isolated"]
+    print(c)
+    assert rep.status == "suspect" and c["value"] == 1.0 and "below the particle" in c["detail"]
+
+
+def test_reference_jump_unit():
+    rep = RunReport(t_start=0.0)
+    rep.errors = [{"t": 0.0, "rho": 0.0}, {"t": 0.1, "rho": 0.01}, {"t": 0.2, "rho": 0.02}]
+    r = ReferenceJump().evaluate(None, rep)
+    assert r.passed is True and r.value == pytest.approx(1.0)
+    rep.errors.append({"t": 0.3, "rho": 0.5})
+    r = ReferenceJump().evaluate(None, rep)
+    assert r.passed is False and r.value == pytest.approx(25 / 1.5) and "L1(rho)" in r.detail
+    assert ReferenceJump().evaluate(None, RunReport()).passed is None
+
+
+def test_energy_not_judged_with_moving_walls_and_verdict():
+    rep = RunReport()
+    rep.energy_drift = float("nan")
+    r = EnergyDrift().evaluate(None, rep)
+    assert r.passed is None
+    assert verdict([r]) == "ok"
+    bad = EnergyDrift(limit=1e-3)
+    rep.energy_drift = 2e-3
+
+    class Sim:
+        integrator = Leapfrog()
+    assert verdict([r, bad.evaluate(Sim(), rep)]) == "suspect"
+
+
+def test_checks_are_per_scene():
+    """A scene may drop or retune checks: the verdict follows what it declares."""
+    sc = get_scenario("sod")
+    params = sc.resolve({"n_left": 80, "integrator": "euler"})
+    sim = sc.build(params)
+    sim.checks = [c for c in sim.checks if c.name != "energy"] + [EnergyDrift(limit=1.0)]
+    rep = sim.run(sc.t_end(params), sc.output_times(params))
+    assert rep.status == "ok" and by_name(rep)["energy"]["limit"] == 1.0
+    assert isinstance(sim.checks[-1], EnergyDrift) and any(isinstance(c, Isolated)
+                                                           for c in sim.checks)
+
+
+# ----------------------------------------------------------------------
+# set-ups refused before any compute
+# ----------------------------------------------------------------------
+@pytest.mark.parametrize("overrides, match", [
+    ({"n_left": 4}, r"n_left = 4; expected >= 8"),
+    ({"h": 1e-6}, r"h = 1e-06 is below the particle spacing.*expected h >= 0.0075"),
+    ({"h": 10.0}, r"more than a quarter of the tube.*expected h <= 0.075"),
+    ({"rho_r": 1e-4, "p_r": 0.1}, r"leaves 0 particle\(s\) right.*n_left >= 80000"),
+    ({"h": "nan"}, r"'h' = nan: expected a finite number"),
+    ({"p_l": "inf"}, r"'p_l' = inf: expected a finite number"),
+])
+def test_setup_validation(overrides, match):
+    with pytest.raises(ParameterError, match=match):
+        get_scenario("shock-tube").resolve(overrides)
+
+
+# ----------------------------------------------------------------------
+# the command line: exit code 2 for suspect
+# ----------------------------------------------------------------------
+def test_cli_exit_codes_for_suspect(tmp_path):
+    cmd = [sys.executable, "-m", "sphkit.cli", "run", "sod", "--set", "n_left=160",
+           "--set", "integrator=euler", "--no-figures", "--no-progress"]
+    proc = subprocess.run(cmd + ["--out", str(tmp_path / "a")], capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    assert "status: suspect (energy)" in proc.stdout and "FAIL  energy" in proc.stdout
+    assert "verdict suspect" in proc.stderr
+    proc = subprocess.run(cmd + ["--out", str(tmp_path / "b"), "--allow-suspect"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    import json
+    rep = json.loads((tmp_path / "b" / "report.json").read_text())
+    assert rep["status"] == "suspect" and rep["failed_checks"] == ["energy"]
+
+
+# ----------------------------------------------------------------------
+# close encounters: the approach constraint
+# ----------------------------------------------------------------------
+def _bodies_relative_speed(sim, body):
+    p = sim.particles
+    v = [np.average(p.v[body == b], axis=0, weights=p.m[body == b]) for b in (0, 1)]
+    return float(np.linalg.norm(v[1] - v[0]))
+
+
+def test_fast_head_on_collision_does_not_tunnel():
+    """50 + 50 particles head-on at 100 v_esc: without the approach limit the steps
+    (set by each planet's sound speed) were longer than a crossing and the planets
+    passed through each other untouched. Now the gap closes by at most 30 % a step,
+    the planets meet, and head-on they stop each other: the bodies' relative speed
+    falls far below the initial one."""
+    sc = get_scenario("planet-collision")
+    params = sc.resolve({"n": 50, "b": 0.0, "v_contact": 100.0, "t_end": 1.0,
+                         "n_outputs": 1})
+    sim = sc.build(params)
+    body = sc.body.copy()
+    v0 = _bodies_relative_speed(sim, body)
+    rep = sim.run(sc.t_end(params), sc.output_times(params))
+    v1 = _bodies_relative_speed(sim, body)
+    print(f"relative speed {v0:.3g} -> {v1:.3g}; bound by {rep.binding}")
+    assert rep.binding.get("approach", 0) >= 1
+    assert v1 < 0.2 * v0
+    assert rep.status == "ok"
+
+
+def test_approach_constraint_unit():
+    from sphkit.timestep import Approach
+
+    class S:
+        x = np.array([[0.0, 0, 0], [0.2, 0, 0], [10.0, 0, 0], [10.2, 0, 0]])
+        v = np.array([[1.0, 0, 0], [1.0, 0, 0], [-1.0, 0, 0], [-1.0, 0, 0]])
+        m = np.ones(4)
+        h = np.full(4, 0.1)
+    c = Approach([0, 0, 1, 1], C=0.5)
+    dt = c.per_particle(S)
+    # centres 10 apart, radii 0.1 each, closing at 2: 0.5 * 9.8 / 2
+    np.testing.assert_allclose(dt, 2.45)
+    S.v = -S.v                       # moving apart: no limit
+    assert np.all(np.isinf(c.per_particle(S)))
