@@ -91,6 +91,13 @@ class Check:
     def evaluate(self, sim, report) -> CheckResult:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def state(self) -> dict:
+        """What :meth:`observe` has gathered, as JSON-able values (for checkpoints)."""
+        return {}
+
+    def restore(self, state: dict) -> None:
+        """Take back :meth:`state` when a run resumes from a checkpoint."""
+
     def _result(self, passed, value, limit, detail):
         return CheckResult(self.name, None if passed is None else bool(passed),
                            None if value is None else float(value),
@@ -203,6 +210,13 @@ class Isolated(Check):
         lone = np.flatnonzero((p.rho <= 1.1 * self_rho) & ~p.fixed)
         if lone.size > self._worst:
             self._worst, self._first, self._t = int(lone.size), lone[:5].tolist(), sim.t
+
+    def state(self):
+        return {"worst": self._worst, "first": self._first, "t": self._t}
+
+    def restore(self, state):
+        self._worst, self._first = int(state["worst"]), list(state["first"])
+        self._t = math.nan if state["t"] is None else float(state["t"])
 
     def evaluate(self, sim, report):
         n = max(int((~sim.particles.fixed).sum()), 1)

@@ -1,6 +1,8 @@
 """The ``sphkit`` command line: ``list``, ``show NAME``, ``run NAME``.
 
-Exit codes of ``run``: 0 verdict ok; 2 verdict suspect (a check failed; 0
+``resume DIR`` continues a stopped run from its last checkpoint.
+
+Exit codes of ``run`` and ``resume``: 0 verdict ok; 2 verdict suspect (a check failed; 0
 with ``--allow-suspect``); 1 an error (bad input, a failed run); 130
 interrupted.
 """
@@ -11,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["main", "run_scenario"]
+__all__ = ["main", "run_scenario", "resume_run"]
 
 
 def _parse_sets(items):
@@ -63,27 +65,75 @@ def run_scenario(name, overrides=None, out=None, progress=True, figures=True, st
             raise od.io_error(exc) from None
 
 
-def _run_in(od, scenario, name, params, progress, figures, stream, engine, version):
+def resume_run(out, progress=True, figures=True, stream=None, threads=None):
+    """Continue the run in ``out`` from its last checkpoint; return ``(report, out_dir)``.
+
+    Reads ``run.json`` (scenario, parameters, engine) and ``checkpoint.npz``,
+    keeps the snapshots up to the checkpoint and writes the rest; the run
+    ends bit-identical to one that was never stopped (:mod:`sphkit.checkpoint`).
+    """
+    import json
+
+    from . import __version__
+    from .errors import ParameterError, SphkitError
+    from .io.outdir import OutputDir
+    from .scenarios import get_scenario
+
+    out_dir = Path(out)
+    try:
+        run = json.loads((out_dir / "run.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise ParameterError(f"{out_dir}: no readable run.json to resume from ({exc})") from None
+    if threads is not None:
+        from .engine import set_threads
+        set_threads(threads)
+    scenario = get_scenario(run["scenario"])
+    params = scenario.resolve(run["parameters"])
+    with OutputDir(out_dir, resume=True) as od:
+        try:
+            return _run_in(od, scenario, run["scenario"], params, progress, figures, stream,
+                           run.get("engine"), __version__, resume=True)
+        except OSError as exc:
+            if isinstance(exc, SphkitError):
+                raise
+            raise od.io_error(exc) from None
+
+
+def _run_in(od, scenario, name, params, progress, figures, stream, engine, version,
+            resume=False):
+    from .checkpoint import load
+    from .errors import ParameterError
     from .io.atomic import write_json
     from .observers import ProgressBar, Recorder, SnapshotObserver
 
     out_dir = od.path
+    ckpath = out_dir / "checkpoint.npz"
+    ck = load(ckpath) if resume else None
     sim = scenario.build(params)
     if engine is not None:
         sim.engine = engine
-    write_json(out_dir / "run.json", {"scenario": name, "sphkit_version": version,
-                                      "parameters": params, "components": sim.describe(),
-                                      "n_particles": sim.particles.n,
-                                      "python": sys.version.split()[0]})
-    od.record(out_dir / "run.json", out_dir / "report.json", out_dir / "snapshot.pvd")
-    recorder = Recorder()
-    snaps = SnapshotObserver(out_dir)
+    if not resume:
+        write_json(out_dir / "run.json", {"scenario": name, "sphkit_version": version,
+                                          "parameters": params, "components": sim.describe(),
+                                          "engine": engine, "n_particles": sim.particles.n,
+                                          "python": sys.version.split()[0]})
+        od.record(out_dir / "run.json", out_dir / "report.json", out_dir / "snapshot.pvd",
+                  ckpath)
+        recorder = Recorder()
+    else:
+        recorder = Recorder.from_snapshots(out_dir / "snapshot.pvd", sim.particles.dim,
+                                           ck.done)
+        if len(recorder.times) != ck.done:
+            raise ParameterError(f"{out_dir}: the checkpoint is at output {ck.done} but only "
+                                 f"{len(recorder.times)} snapshots are listed; cannot resume")
+    snaps = SnapshotObserver(out_dir, resume=ck.done if resume else None)
     observers = [snaps, recorder]
     stream = stream or sys.stderr
     if progress and (stream is not sys.stderr or stream.isatty()):
         observers.append(ProgressBar(stream=stream))  # not into a log file
     try:
-        report = sim.run(scenario.t_end(params), scenario.output_times(params), observers)
+        report = sim.run(scenario.t_end(params), scenario.output_times(params), observers,
+                         checkpoint=ckpath, resume=ck)
     except BaseException as exc:  # Ctrl-C too: the report says how far it got
         od.record(*snaps.paths)
         rep = getattr(exc, "report", None)
@@ -144,6 +194,15 @@ def main(argv=None) -> int:
     rn.add_argument("--threads", type=_threads_arg, default=None, metavar="N",
                     help="threads of the compiled loops (default: SPHKIT_THREADS or every "
                          "core); results do not depend on it")
+    rs = sub.add_parser("resume", help="continue an interrupted or killed run from its last "
+                        "checkpoint (bit-identical to an uninterrupted run)")
+    rs.add_argument("dir", help="the run's output directory")
+    rs.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rs.add_argument("--no-figures", action="store_true", help="skip the figures")
+    rs.add_argument("--allow-suspect", action="store_true",
+                    help="exit with 0, not 2, when the run finishes with the verdict 'suspect'")
+    rs.add_argument("--threads", type=_threads_arg, default=None, metavar="N",
+                    help="threads of the compiled loops; results do not depend on it")
     args = ap.parse_args(argv)
     _log_to_stderr()
     try:
@@ -174,10 +233,16 @@ def main(argv=None) -> int:
             for r in rows:
                 print(f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]}")
             return 0
-        report, out_dir = run_scenario(args.name, _parse_sets(args.sets), args.out,
-                                       progress=not args.no_progress,
-                                       figures=not args.no_figures, engine=args.engine,
-                                       threads=args.threads)
+        if args.cmd == "resume":
+            out_arg = args.dir
+            report, out_dir = resume_run(args.dir, progress=not args.no_progress,
+                                         figures=not args.no_figures, threads=args.threads)
+        else:
+            out_arg = args.out or str(Path("sphkit-output") / args.name)
+            report, out_dir = run_scenario(args.name, _parse_sets(args.sets), args.out,
+                                           progress=not args.no_progress,
+                                           figures=not args.no_figures, engine=args.engine,
+                                           threads=args.threads)
         print(report.table())
         print(f"outputs in {out_dir}/ (open snapshot.pvd in ParaView)")
         if report.status == "suspect":
@@ -189,7 +254,9 @@ def main(argv=None) -> int:
         print(f"sphkit: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("sphkit: interrupted; finished snapshots are kept", file=sys.stderr)
+        where = locals().get("out_arg")
+        print("sphkit: interrupted; finished snapshots are kept"
+              + (f"; continue with: sphkit resume {where}" if where else ""), file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `sphkit show sod | head`: the reader left early
         try:

@@ -29,19 +29,34 @@ class Observer:
 class SnapshotObserver(Observer):
     """One VTU per output time plus a PVD collection (see :mod:`sphkit.io.vtu`)."""
 
-    def __init__(self, directory, prefix: str = "snapshot"):
+    def __init__(self, directory, prefix: str = "snapshot", resume: int | None = None):
         self.directory = Path(directory)
         self.prefix = prefix
+        self.resume = resume
         self.writer = None
         self.paths: list[Path] = []
 
     def start(self, sim):
-        from .io.vtu import SnapshotWriter
+        from .io.vtu import PVDCollection, SnapshotWriter
         self.writer = SnapshotWriter(self.directory, prefix=self.prefix)
-        # a run replaces the snapshots an earlier run left in the same
-        # directory, so that snapshot_*.vtu never mixes two runs
-        for old in self.directory.glob(f"{self.prefix}_[0-9][0-9][0-9][0-9].vtu"):
-            old.unlink()
+        olds = sorted(self.directory.glob(f"{self.prefix}_[0-9][0-9][0-9][0-9].vtu"))
+        if self.resume is None:
+            # a run replaces the snapshots an earlier run left in the same
+            # directory, so that snapshot_*.vtu never mixes two runs
+            for old in olds:
+                old.unlink()
+            return
+        # resuming after ``resume`` output times: keep those snapshots, drop any
+        # written later (after the checkpoint, before the run stopped)
+        keep = self.resume
+        pvd = PVDCollection.read(self.writer.pvd.path)
+        pvd._entries = pvd._entries[:keep]
+        self.writer.pvd = pvd
+        self.writer.count = keep
+        for old in olds:
+            if int(old.stem.rsplit("_", 1)[1]) >= keep:
+                old.unlink()
+        self.paths = [self.directory / f"{self.prefix}_{k:04d}.vtu" for k in range(keep)]
 
     def observe(self, sim):
         self.paths.append(self.writer.write(sim.particles, sim.t, extra=sim.output_fields()))
@@ -53,6 +68,32 @@ class Recorder(Observer):
     def __init__(self):
         self.times: list[float] = []
         self.frames: list[dict[str, np.ndarray]] = []
+
+    @classmethod
+    def from_snapshots(cls, pvd_path, dim: int, count: int | None = None) -> "Recorder":
+        """The frames of the first ``count`` snapshots listed in a .pvd, read back
+        exactly (float64), as a Recorder would have kept them (for a resumed run)."""
+        import meshio
+
+        from .io.vtu import PVDCollection
+
+        rec = cls()
+        pvd = PVDCollection.read(pvd_path)
+        for (t, _), path in list(zip(pvd.entries, pvd.paths))[:count]:
+            mesh = meshio.read(path)
+            d = mesh.point_data
+            frame = {"x": np.array(mesh.points[:, :dim]), "v": np.array(d["velocity"][:, :dim]),
+                     "u": np.array(d["internal_energy"]), "m": np.array(d["mass"]),
+                     "h": np.array(d["smoothing_length"]), "rho": np.array(d["density"]),
+                     "fixed": np.array(d["fixed"]).astype(bool)}
+            for k in ("pressure", "sound_speed"):
+                if k in d:
+                    frame[k] = np.array(d[k])
+            if "acceleration" in d:
+                frame["acceleration"] = np.array(d["acceleration"][:, :dim])
+            rec.times.append(float(t))
+            rec.frames.append(frame)
+        return rec
 
     def observe(self, sim):
         p = sim.particles

@@ -412,7 +412,8 @@ class Simulation:
         return out
 
     # ------------------------------------------------------------------ run
-    def run(self, t_end: float, output_times=None, observers=()) -> RunReport:
+    def run(self, t_end: float, output_times=None, observers=(), checkpoint=None,
+            resume=None) -> RunReport:
         """Run to ``t_end``; call observers at each output time.
 
         Parameters
@@ -423,6 +424,15 @@ class Simulation:
             Times in ``(t, t_end]`` at which observers and the error norms are
             evaluated; ``t`` and ``t_end`` are always included.
         observers : sequence of Observer
+        checkpoint : path, optional
+            Write a checkpoint there (atomically) at every output time, from
+            which :meth:`run` with ``resume`` continues (see
+            :mod:`sphkit.checkpoint`).
+        resume : sphkit.checkpoint.Checkpoint, optional
+            Continue the run that wrote it: the state, counters and the
+            report so far are restored, and the run goes on from the
+            checkpoint's output time to the same ``t_end`` with the same
+            output times; it ends bit-identical to the uninterrupted run.
 
         Returns
         -------
@@ -430,14 +440,15 @@ class Simulation:
             Also attached as ``error.report`` to a :class:`SphkitError` that
             stops the run; observers' ``finish`` is called either way.
         """
-        if not np.isfinite(t_end) or t_end <= self.t:
-            raise ParameterError(f"t_end = {t_end!r}; expected a finite time > t = {self.t!r}")
-        times = sorted({float(t) for t in (output_times or ()) if self.t < t < t_end}
+        t_first = resume.t_start if resume is not None else self.t
+        if not np.isfinite(t_end) or t_end <= t_first:
+            raise ParameterError(f"t_end = {t_end!r}; expected a finite time > t = {t_first!r}")
+        times = sorted({float(t) for t in (output_times or ()) if t_first < t < t_end}
                        | {float(t_end)})
         if output_times is not None:
-            bad = [t for t in output_times if not (self.t <= t <= t_end)]
+            bad = [t for t in output_times if not (t_first <= t <= t_end)]
             if bad:
-                raise ParameterError(f"output times {bad} lie outside [{self.t}, {t_end}]")
+                raise ParameterError(f"output times {bad} lie outside [{t_first}, {t_end}]")
         self.t_end = float(t_end)
         self._observers = tuple(observers)
         report = RunReport(scenario=self.name, n_particles=self.particles.n,
@@ -446,26 +457,47 @@ class Simulation:
                            components=self.describe())
         wall0 = time.perf_counter()
         steps0, evals0 = self.steps, self.rhs_evals
+        done = 0   # output times finished (t_start counts as the first)
         try:
-            self.refresh()
-            c0 = self.conserved()
-            self._record(report, c0)
-            for chk in self.checks:
-                chk.start(self)
-                chk.observe(self)
-            for ob in self._observers:
-                ob.start(self)
-            for ob in self._observers:
-                ob.observe(self)
-            for t_out in times:
+            if resume is not None:
+                done = resume.restore(self, report)
+                steps0, evals0 = 0, 0
+                self._reset_engine()
+                self.refresh()
+                resume.restore_counters(self)
+                c0 = report.conserved[0]
+                for ob in self._observers:
+                    ob.start(self)
+            else:
+                self._reset_engine()
+                h_pre = self.particles.h.copy()
+                self.refresh()
+                c0 = self.conserved()
+                self._record(report, c0)
+                for chk in self.checks:
+                    chk.start(self)
+                    chk.observe(self)
+                for ob in self._observers:
+                    ob.start(self)
+                for ob in self._observers:
+                    ob.observe(self)
+                done = 1
+                if checkpoint is not None:
+                    self._checkpoint(checkpoint, report, done, h_pre, steps0, evals0)
+            for t_out in times[done - 1:]:
                 self.integrator.advance(self, self.t, t_out)
                 self.t = t_out
+                self._reset_engine()
+                h_pre = self.particles.h.copy()
                 self.refresh()
                 self._record(report, c0)
                 for chk in self.checks:
                     chk.observe(self)
                 for ob in self._observers:
                     ob.observe(self)
+                done += 1
+                if checkpoint is not None:
+                    self._checkpoint(checkpoint, report, done, h_pre, steps0, evals0)
         except BaseException as exc:
             report.status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
             report.error = f"{type(exc).__name__}: {exc}"
@@ -477,6 +509,16 @@ class Simulation:
             raise
         self._finish(report, wall0, steps0, evals0, judge=True)
         return report
+
+    def _reset_engine(self):
+        """Fresh neighbour lists at every output time, so that a run resumed from
+        a checkpoint sums in the same order as the run that wrote it."""
+        if self._engine is not None:
+            self._engine.reset()
+
+    def _checkpoint(self, path, report, done, h_pre, steps0, evals0):
+        from .checkpoint import save
+        save(path, self, report, done, h_pre, steps0, evals0)
 
     def fixed_step_factor(self) -> float | None:
         """A fixed step over the policy's step at the last evaluation (None if adaptive)."""

@@ -165,6 +165,19 @@ class CompiledEngine:
         self._s = {}
 
     # ---------------------------------------------------------------- lists
+    def reset(self) -> None:
+        """Forget the lists and the order: the next call sorts and searches afresh.
+
+        The results of a call depend on the order of its sums, which follows
+        the Morton order of the last sort; :class:`~sphkit.Simulation` resets
+        at every output time, so that a run resumed there (with a fresh
+        engine) repeats the uninterrupted run bit for bit.
+        """
+        self.order = None
+        self.lists = None
+        self._since_sort = 0
+        self._s = {}
+
     def _wrap(self, x):
         if self.box is not None and self.per.any():
             return self.box.wrap(x)

@@ -65,15 +65,18 @@ def _reason(exc: OSError) -> str:
 class OutputDir:
     """Lock ``path`` for one run, clear the previous run's files, record this run's.
 
+    With ``resume=True`` the previous run's files are kept: that run goes on.
+
     Use as a context manager; :meth:`record` adds a written file to the
     manifest (written at once, atomically), :meth:`io_error` turns an
     ``OSError`` into an :class:`OutputError` naming the path.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, resume: bool = False):
         self.path = Path(path)
         self.lock = self.path / LOCK_NAME
         self.files: list[str] = []
+        self.resume = bool(resume)
         self._held = False
 
     # ------------------------------------------------------------------
@@ -89,9 +92,14 @@ class OutputDir:
         if not self.path.is_dir():
             raise OutputError(f"output directory {self.path}: exists and is not a directory; "
                               "choose another --out")
+        if self.resume and not self.path.joinpath(MANIFEST_NAME).exists():
+            raise OutputError(f"{self.path}: no run to resume here (no {MANIFEST_NAME})")
         self._acquire()
         try:
-            self._clear_previous()
+            if self.resume:   # the run goes on: keep its files and their list
+                self.files = json.loads((self.path / MANIFEST_NAME).read_text())["files"]
+            else:
+                self._clear_previous()
             self._clear_orphans()
             self._write_manifest()
         except OSError as exc:

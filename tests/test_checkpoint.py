@@ -1,0 +1,140 @@
+"""Checkpoint and restart: a resumed run ends bit-identical to an uninterrupted one."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import meshio
+import numpy as np
+import pytest
+
+from sphkit import ParameterError, get_scenario
+from sphkit.checkpoint import load
+from sphkit.observers import Observer
+
+WALL = ("wall_time", "time_per_step")
+
+
+class StopAt(Observer):
+    """Raise KeyboardInterrupt at the k-th output time (as Ctrl-C would)."""
+
+    def __init__(self, k):
+        self.k, self.seen = k, 0
+
+    def observe(self, sim):
+        self.seen += 1
+        if self.seen == self.k:
+            raise KeyboardInterrupt
+
+
+def _same_report(a, b):
+    a, b = a.to_dict() if hasattr(a, "to_dict") else a, b.to_dict() if hasattr(b, "to_dict") else b
+    for k in a:
+        if k in WALL:
+            continue
+        assert json.dumps(a[k], default=str, sort_keys=True) == \
+            json.dumps(b[k], default=str, sort_keys=True), k
+
+
+@pytest.mark.parametrize("name, overrides", [
+    ("sod", {"n_left": 160}),                                     # numpy path
+    ("sod", {"n_left": 1280}),                                    # compiled engine, 1D
+    ("planet-collision", {"n": 150, "t_end": 3.0, "n_outputs": 5}),  # 3D, gravity, compiled
+])
+def test_resume_bit_identical(tmp_path, name, overrides):
+    sc = get_scenario(name)
+    params = sc.resolve(overrides)
+    sim = sc.build(params)
+    full = sim.run(sc.t_end(params), sc.output_times(params))
+    x_full, v_full, u_full = sim.particles.x.copy(), sim.particles.v.copy(), sim.particles.u.copy()
+
+    ck = tmp_path / "ck.npz"
+    sim2 = sc.build(params)
+    with pytest.raises(KeyboardInterrupt) as err:
+        sim2.run(sc.t_end(params), sc.output_times(params), [StopAt(3)], checkpoint=ck)
+    assert err.value.report.status == "interrupted"
+    saved = load(ck)
+    assert saved.done == 2 and saved.t < sc.t_end(params)
+
+    sim3 = sc.build(params)
+    resumed = sim3.run(sc.t_end(params), sc.output_times(params), resume=saved)
+    assert np.array_equal(sim3.particles.x, x_full)
+    assert np.array_equal(sim3.particles.v, v_full)
+    assert np.array_equal(sim3.particles.u, u_full)
+    _same_report(full, resumed)
+    assert resumed.status == full.status == "ok"
+
+
+def _cli(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "sphkit.cli", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def _wait_for_checkpoint(path, done, proc, timeout=120):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if proc.poll() is not None:
+            return False
+        try:
+            if load(path).done >= done:
+                return True
+        except ParameterError:
+            pass
+        time.sleep(0.02)
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_cli_resume_after_kill_matches_uninterrupted(tmp_path, sig):
+    """`sphkit run` killed (SIGKILL) or interrupted (SIGINT) mid-run, then `sphkit
+    resume DIR`: the same snapshots (every array, bit for bit), the same report
+    apart from wall times, the same PVD."""
+    args = ["run", "sod", "--set", "n_left=1280", "--set", "n_outputs=40", "--no-progress",
+            "--no-figures"]
+    ref = tmp_path / "ref"
+    p = _cli(*args, "--out", str(ref))
+    p.communicate(timeout=600)
+    assert p.returncode == 0
+
+    out = tmp_path / "run"
+    p = _cli(*args, "--out", str(out))
+    if not _wait_for_checkpoint(out / "checkpoint.npz", 4, p):
+        p.kill()
+        pytest.skip("the run finished before it could be stopped")
+    os.kill(p.pid, sig)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == (-9 if sig == signal.SIGKILL else 130), err
+    if sig == signal.SIGINT:
+        assert f"sphkit resume {out}" in err
+    assert load(out / "checkpoint.npz").done < 41
+
+    p = _cli("resume", str(out), "--no-progress", "--no-figures")
+    o, e = p.communicate(timeout=600)
+    assert p.returncode == 0, e
+    assert "status: ok" in o and not (out / ".sphkit.lock").exists()
+
+    _same_report(json.loads((ref / "report.json").read_text()),
+                 json.loads((out / "report.json").read_text()))
+    ref_vtus = sorted(f.name for f in ref.glob("snapshot_*.vtu"))
+    assert sorted(f.name for f in out.glob("snapshot_*.vtu")) == ref_vtus and len(ref_vtus) == 41
+    assert (ref / "snapshot.pvd").read_text() == (out / "snapshot.pvd").read_text()
+    for name in ref_vtus:
+        a, b = meshio.read(ref / name), meshio.read(out / name)
+        assert np.array_equal(a.points, b.points), name
+        for k in a.point_data:
+            assert np.array_equal(a.point_data[k], b.point_data[k]), (name, k)
+
+
+def test_damaged_checkpoint_and_nothing_to_resume(tmp_path):
+    bad = tmp_path / "checkpoint.npz"
+    bad.write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(ParameterError, match="damaged"):
+        load(bad)
+    with pytest.raises(ParameterError, match="no checkpoint"):
+        load(tmp_path / "missing.npz")
+    from sphkit.cli import main
+    assert main(["resume", str(tmp_path / "empty")]) == 1
