@@ -37,7 +37,8 @@ def by_name(report):
 def test_sod_default_checks_all_pass():
     sim, rep = run("sod", {"n_left": 160})
     c = by_name(rep)
-    assert set(c) == {"energy", "fixed-step", "reference-jump", "isolated", "riemann-ends"}
+    assert set(c) == {"energy", "fixed-step", "reference-jump", "isolated", "riemann-ends",
+                      "riemann-error"}
     assert rep.status == "ok" and rep.failed_checks == []
     assert all(v["passed"] is True for v in c.values()), c
     assert c["energy"]["value"] < 1e-3          # leapfrog at its adaptive step
@@ -241,3 +242,18 @@ def test_approach_constraint_unit():
     np.testing.assert_allclose(dt, 2.45)
     S.v = -S.v                       # moving apart: no limit
     assert np.all(np.isinf(c.per_particle(S)))
+
+
+def test_euler_on_toro3_error_is_suspect_leapfrog_ok():
+    """Forward Euler on Toro's blast conserves energy well enough (drift < 1 %) but
+    its density error is 3.4x the leapfrog's at the same resolution: the
+    resolution-scaled error check flags it, and passes the leapfrog."""
+    ratio = {}
+    for integ in ("leapfrog", "euler"):
+        sim, rep = run("sod", {"preset": "toro3", "n_left": 120, "integrator": integ})
+        c = by_name(rep)["riemann-error"]
+        print(integ, c["detail"])
+        ratio[integ] = c["value"]
+        assert by_name(rep)["energy"]["passed"] is True
+        assert rep.status == ("ok" if integ == "leapfrog" else "suspect")
+    assert ratio["leapfrog"] < 1.5 < 3.0 < ratio["euler"]

@@ -226,7 +226,7 @@ class ShockTube(Scenario):
                          viscosity=MonaghanViscosity(alpha=params["alpha"], beta=params["beta"]),
                          integrator=integrator, timestep=policy, smoothing=smoothing,
                          reference=self.reference_function(params), name=self.name)
-        sim.checks.append(RiemannEnds(self, params))
+        sim.checks += [RiemannEnds(self, params), RiemannError(self, params)]
         return sim
 
     def end_reach(self, params, t, h_max):
@@ -317,6 +317,47 @@ class RiemannEnds(Check):
                       f"{xl if side == 'left' else xr:.3g}: lengthen the tube (x_min, x_max) "
                       "or end earlier")
         return self._result(ok, room, 0.0, detail)
+
+
+class RiemannError(Check):
+    r"""The density error is what the resolution should give, not a multiple of it.
+
+    With :math:`\Delta x` the coarser initial spacing and
+    :math:`\Delta\rho` the range of the exact density at the end time,
+    SPH's L1 error of a Riemann problem is of order
+    :math:`S = \Delta x\,\Delta\rho` (the waves are smeared over a few
+    smoothing lengths). Measured ``L1(rho) / S`` at the scenarios' defaults:
+    ``sod`` 0.31, with Toro's presets 2: 1.46, 3: 1.08, 5 (on x in
+    [-1.5, 1.5]): 1.19; the course report's ``shock-tube`` 1.62; forward
+    Euler on Toro 3: 8.25 (status ok before this check, with 7.7x the
+    leapfrog's error). The check fails above ``limit`` (3).
+    """
+
+    name = "riemann-error"
+
+    def __init__(self, scenario, params, limit=3.0):
+        self.scenario, self.params, self.limit = scenario, params, float(limit)
+
+    def evaluate(self, sim, report):
+        e = report.final_errors.get("rho")
+        if e is None or not e == e:
+            return self._result(None, None, self.limit, "not judged: no density error")
+        solver = self.scenario.solver(self.params)
+        x = sim.particles.x[:, 0]
+        xl, xr = self.scenario.end_reach(self.params, report.t_end, float(sim.particles.h.max()))
+        grid = np.linspace(max(xl, x.min()), min(xr, x.max()), 2001)
+        rho = np.asarray(solver.sample(grid, report.t_end)["rho"], float)
+        scale = max(self.scenario.spacing(self.params)) * float(np.ptp(rho))
+        if not scale > 0:
+            return self._result(None, None, self.limit, "not judged: a uniform state")
+        ratio = e / scale
+        ok = ratio <= self.limit
+        return self._result(ok, ratio, self.limit,
+                            f"L1(rho) {e:.3g} = {ratio:.2f} x (spacing {max(self.scenario.spacing(self.params)):.3g} "
+                            f"x density range {np.ptp(rho):.3g})"
+                            + ("" if ok else f": over {self.limit:g}x what this resolution "
+                               "gives on the other Riemann problems (an unstable integrator, "
+                               "a too long step, or the ends' disturbance)"))
 
 
 class LiuLiuShockTube(ShockTube):
