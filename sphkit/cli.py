@@ -203,6 +203,13 @@ def main(argv=None) -> int:
                     help="exit with 0, not 2, when the run finishes with the verdict 'suspect'")
     rs.add_argument("--threads", type=_threads_arg, default=None, metavar="N",
                     help="threads of the compiled loops; results do not depend on it")
+    ck = sub.add_parser("check", help="the stability suite: stiff and extreme cases, each "
+                        "with the verdict a trustworthy run must give")
+    ck.add_argument("cases", nargs="*", help="cases to run (default: all)")
+    ck.add_argument("--fast", action="store_true", help="only the fast subset (CI)")
+    ck.add_argument("--list", action="store_true", help="list the cases and exit")
+    ck.add_argument("--out", default="sphkit-output/check",
+                    help="where the table and figure go (default sphkit-output/check)")
     args = ap.parse_args(argv)
     _log_to_stderr()
     try:
@@ -233,6 +240,24 @@ def main(argv=None) -> int:
             for r in rows:
                 print(f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]}")
             return 0
+        if args.cmd == "check":
+            import logging
+
+            from .stability import cases, run_suite, table
+            if args.list:
+                for c in cases().values():
+                    print(f"{c.name:<22} {c.expect:<8} {'fast ' if c.fast else '     '}"
+                          f"{c.about}")
+                return 0
+            logging.getLogger("sphkit").setLevel(logging.ERROR)   # the runs' own warnings
+            rows = run_suite(args.cases or None, fast=args.fast, out=args.out,
+                             stream=sys.stderr)
+            print(table(rows))
+            bad = [r["case"] for r in rows if not r["passed"]]
+            print(f"{len(rows) - len(bad)} of {len(rows)} cases as expected; table and "
+                  f"figure in {args.out}/" + (f"; NOT as expected: {', '.join(bad)}"
+                                              if bad else ""))
+            return 1 if bad else 0
         if args.cmd == "resume":
             out_arg = args.dir
             report, out_dir = resume_run(args.dir, progress=not args.no_progress,

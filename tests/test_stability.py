@@ -1,0 +1,56 @@
+"""`sphkit check`: every case ends with the verdict it must give."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from sphkit import ParameterError
+from sphkit.cli import main
+from sphkit.stability import Case, cases, run_case, run_suite
+
+
+def test_registry_has_the_cases_of_both_plugins():
+    reg = cases()
+    assert {"toro1-sod", "toro5-short-tube", "toro3-euler", "planet-impact-100vesc"} <= set(reg)
+    assert {c.expect for c in reg.values()} == {"ok", "suspect", "failed"}
+    assert sum(c.fast for c in reg.values()) >= 3
+
+
+def test_fast_subset_as_expected(tmp_path):
+    rows = run_suite(fast=True, out=tmp_path)
+    for r in rows:
+        print(r["case"], r["verdict"], r["failed_checks"], f"{r['wall_s']:.1f} s")
+    assert rows and all(r["passed"] for r in rows)
+    saved = json.loads((tmp_path / "stability.json").read_text())["cases"]
+    assert [r["case"] for r in saved] == [r["case"] for r in rows]
+    md = (tmp_path / "stability.md").read_text()
+    assert "| toro3-euler | suspect | suspect | riemann-error |" in md
+    assert (tmp_path / "stability.png").stat().st_size > 1000
+
+
+def test_a_case_that_is_not_as_expected_fails():
+    """A case expecting 'suspect' for a sound run is reported as not passing."""
+    row = run_case(Case("sod-said-suspect", "sod", {"n_left": 80}, "suspect"))
+    assert row["verdict"] == "ok" and row["passed"] is False
+
+
+def test_unknown_case_and_bad_expectation():
+    with pytest.raises(ParameterError, match="did you mean 'toro1-sod'"):
+        run_suite(["toro1-sdo"])
+    with pytest.raises(ParameterError, match="expect = 'fine'"):
+        Case("x", "sod", {}, "fine")
+
+
+def test_cli_list_and_exit_code(tmp_path, capsys):
+    assert main(["check", "--list"]) == 0
+    assert "toro5-short-tube" in capsys.readouterr().out
+    assert main(["check", "toro3-euler", "--out", str(tmp_path)]) == 0
+    assert "1 of 1 cases as expected" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_full_suite_as_expected(tmp_path):
+    rows = run_suite(out=tmp_path)
+    print((tmp_path / "stability.md").read_text())
+    assert all(r["passed"] for r in rows), [r["case"] for r in rows if not r["passed"]]
