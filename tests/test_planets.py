@@ -122,11 +122,14 @@ def test_cache_second_build_is_a_hit(tmp_path):
     # another recipe is another entry; no temporary files are left behind
     assert PlanetSpec(n=100, omega=0.1).key() != spec.key()
     assert [f.name for f in tmp_path.iterdir()] == [first.path.name]
-    # a damaged entry is ignored and rebuilt
-    first.path.write_bytes(b"not an npz")
-    third = build_planet(spec, cache_dir=tmp_path)
-    assert not third.from_cache
-    assert build_planet(spec, cache_dir=tmp_path).from_cache
+    # a damaged entry is ignored and rebuilt: foreign bytes, and a zip cut short
+    # (a run killed while writing it; this used to raise BadZipFile in every later run)
+    good = first.path.read_bytes()
+    for damaged in (b"not an npz", good[: len(good) // 2]):
+        first.path.write_bytes(damaged)
+        third = build_planet(spec, cache_dir=tmp_path)
+        assert not third.from_cache
+        assert build_planet(spec, cache_dir=tmp_path).from_cache
 
 
 def test_cache_dir_from_environment(monkeypatch, tmp_path):
