@@ -45,8 +45,6 @@ def run_scenario(name, overrides=None, out=None, progress=True, figures=True, st
     :class:`~sphkit.errors.OutputError`.
     """
     from . import __version__
-    from .errors import SphkitError
-    from .io.outdir import OutputDir
     from .scenarios import get_scenario
 
     if threads is not None:
@@ -55,10 +53,19 @@ def run_scenario(name, overrides=None, out=None, progress=True, figures=True, st
     scenario = get_scenario(name)
     params = scenario.resolve(overrides or {})
     out_dir = Path(out) if out else Path("sphkit-output") / name
-    with OutputDir(out_dir) as od:
+    return _in_outdir(out_dir, False, _run_in, scenario, name, params, progress, figures,
+                      stream, engine, __version__)
+
+
+def _in_outdir(out_dir, keep, fn, *args, **kw):
+    """``fn(od, *args, **kw)`` inside the locked output directory (``keep``: the run
+    there goes on, keep its files); OSErrors as OutputError."""
+    from .errors import SphkitError
+    from .io.outdir import OutputDir
+
+    with OutputDir(out_dir, resume=keep) as od:
         try:
-            return _run_in(od, scenario, name, params, progress, figures, stream, engine,
-                           __version__)
+            return fn(od, *args, **kw)
         except OSError as exc:
             if isinstance(exc, SphkitError):
                 raise
@@ -75,8 +82,7 @@ def resume_run(out, progress=True, figures=True, stream=None, threads=None):
     import json
 
     from . import __version__
-    from .errors import ParameterError, SphkitError
-    from .io.outdir import OutputDir
+    from .errors import ParameterError
     from .scenarios import get_scenario
 
     out_dir = Path(out)
@@ -89,14 +95,8 @@ def resume_run(out, progress=True, figures=True, stream=None, threads=None):
         set_threads(threads)
     scenario = get_scenario(run["scenario"])
     params = scenario.resolve(run["parameters"])
-    with OutputDir(out_dir, resume=True) as od:
-        try:
-            return _run_in(od, scenario, run["scenario"], params, progress, figures, stream,
-                           run.get("engine"), __version__, resume=True)
-        except OSError as exc:
-            if isinstance(exc, SphkitError):
-                raise
-            raise od.io_error(exc) from None
+    return _in_outdir(out_dir, True, _run_in, scenario, run["scenario"], params, progress,
+                      figures, stream, run.get("engine"), __version__, resume=True)
 
 
 def _run_in(od, scenario, name, params, progress, figures, stream, engine, version,

@@ -147,8 +147,7 @@ class ShockTube(Scenario):
                     f"neighbours a side where the spacing is {dx:.3g}; expected "
                     f"h >= {2.0 * dx / support:.3g}, e.g. h = {2.0 * dx:.3g} (twice the "
                     "coarser spacing) or h = 0 (h_factor times it)")
-        h = (params["h"] or params["h_factor"] * dx) if params["smoothing"] == "constant" \
-            else params["h_factor"] * dx
+        h = float(self.smoothing_lengths(params, params["n_left"], nr).max())
         length = params["x_max"] - params["x_min"]
         if 2.0 * support * h > 0.5 * length:
             raise ParameterError(

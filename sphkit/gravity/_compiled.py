@@ -15,7 +15,11 @@ import numpy as np
 
 from . import softening as _soft
 
-__all__ = ["pair_softening", "pair_gravity", "pair_gravity_select", "direct_sum"]
+__all__ = ["pair_softening", "pair_gravity", "pair_gravity_select", "direct_sum", "FASTMATH"]
+
+#: the fast-math flags of the gravity loops: reassociation and FMA contraction
+#: (so that sums over pairs vectorise), no finite-math assumptions
+FASTMATH = frozenset({"nsz", "arcp", "contract", "afn", "reassoc"})
 
 _jit = numba.njit(cache=True, error_model="numpy")
 _inline = numba.njit(cache=True, error_model="numpy", inline="always")
@@ -77,8 +81,7 @@ def pair_gravity_select(r2, hi, ihi, hj, ihj):
 # reassociation and FMA contraction let the j-sum vectorise (1.5x measured); no
 # finite-math assumptions. Each target's sum is still one fixed sequence of
 # operations, so results do not depend on the thread count.
-@numba.njit(cache=True, parallel=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
+@numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=set(FASTMATH))
 def direct_sum(xs, ms, hs):
     """Per unit G: acceleration (N, 3) and potential (N,) over all pairs j != i.
 

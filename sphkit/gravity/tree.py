@@ -445,7 +445,6 @@ def _walk(xs, ms, hs, links, node, group_size, use_quad, stack_size, cap):
     return acc, pot
 
 
-_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 _KERNELS = None
 pair_gravity_select = None   # the compiled pair force and potential, bound in _kernels()
 
@@ -461,13 +460,13 @@ def _kernels():
                               "DirectGravity needs nothing beyond numpy") from exc
         prange = numba.prange  # resolved by numba when each kernel compiles
         global pair_gravity_select
-        from ._compiled import pair_gravity_select
+        from ._compiled import FASTMATH, pair_gravity_select
         par = numba.njit(cache=True, parallel=True)
         _KERNELS = types.SimpleNamespace(
             keys=par(_morton_keys),
             build=numba.njit(cache=True)(_build),
             moments=par(_moments),
-            walk=numba.njit(cache=True, parallel=True, fastmath=_FAST, error_model="numpy")(_walk),
+            walk=numba.njit(cache=True, parallel=True, fastmath=set(FASTMATH), error_model="numpy")(_walk),
         )
     return _KERNELS
 
