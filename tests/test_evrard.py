@@ -47,30 +47,13 @@ import attrs
 import numpy as np
 import pytest
 
-from sphkit import (AdaptiveH, CubicSpline, IdealGas, Leapfrog, MonaghanViscosity, Particles,
+from sphkit import (AdaptiveH, CubicSpline, IdealGas, Leapfrog, MonaghanViscosity,
                     Simulation)
 from sphkit.gravity import DirectGravity
+from sphkit_planets.evrard import evrard_particles
 
 E_POT0 = -2.0 / 3.0
 U0 = 0.05
-
-
-def evrard_particles(n_target: int, eta: float = 1.2) -> Particles:
-    """Stretched-lattice Evrard sphere with about ``n_target`` particles (deterministic)."""
-    a = (4.0 * np.pi / 3.0 / n_target) ** (1.0 / 3.0)
-    k = int(np.ceil(1.0 / a)) + 1
-    g = (np.arange(-k, k) + 0.5) * a        # no particle at the centre
-    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    r0 = np.linalg.norm(x, axis=1)
-    x, r0 = x[r0 < 1.0], r0[r0 < 1.0]
-    n = len(x)
-    rank = np.argsort(np.argsort(r0, kind="stable"), kind="stable")
-    r = np.sqrt((rank + 0.5) / n)            # M(<r) = r^2
-    x = x * (r / r0)[:, None]
-    m = np.full(n, 1.0 / n)
-    rho = 1.0 / (2.0 * np.pi * r)
-    return Particles(x=x, v=np.zeros_like(x), m=m, u=np.full(n, U0),
-                     h=eta * (m / rho) ** (1.0 / 3.0))
 
 
 def evrard_sim(n_target: int, gravity=None, gravity_gradh: bool = True) -> Simulation:
@@ -210,3 +193,19 @@ def test_energy_error_without_softening_gradh():
     with_terms = _summary(evrard_sim(1000).run(T_END, output_times=OUTPUTS))
     assert without["dE_max"] > 10 * fixed["dE_max"]
     assert without["dE_max"] > 10 * with_terms["dE_max"]
+
+
+def test_scenario_is_this_setup():
+    """`sphkit run evrard` builds exactly the particles and components tested here."""
+    from sphkit import get_scenario
+
+    sc = get_scenario("evrard")
+    sim = sc.build(sc.resolve({}))
+    ref = evrard_sim(1000)
+    for k in ("x", "m", "u", "h"):
+        assert np.array_equal(getattr(sim.particles, k), getattr(ref.particles, k))
+    sim.refresh()
+    c = sim.conserved()
+    print(f"E_pot(0) = {c['E_pot']:.5f}")
+    assert c["E_pot"] == pytest.approx(-0.65401, abs=1e-5)
+    assert type(sim.gravity).__name__ == "DirectGravity" and sim.gravity_gradh
