@@ -23,7 +23,8 @@ Built in (thresholds are attributes):
 
 ``energy``
     largest relative drift of the total energy over the outputs
-    (:attr:`RunReport.energy_drift`) at most ``limit`` (1e-2). A symplectic
+    (:attr:`RunReport.energy_drift`) at most ``limit`` (1e-2); not judged
+    with moving walls or a barotropic equation of state. A symplectic
     or high-order integrator at its stable step stays far below it (the Sod
     tube: 2e-4, the planet collision: 3e-5); forward Euler does not.
 ``fixed-step``
@@ -113,6 +114,10 @@ class EnergyDrift(Check):
 
     def evaluate(self, sim, report):
         d = report.energy_drift
+        if sim.eos.barotropic:
+            return self._result(None, None, self.limit,
+                                "not judged: a barotropic equation of state (its elastic "
+                                "energy is not in the total)")
         if not d == d:
             return self._result(None, None, self.limit,
                                 "not judged: moving wall particles do work on the fluid")

@@ -30,7 +30,8 @@ class RunReport:
         parts, if larger), momentum to the largest sum of m|v|. With fixed
         (wall) particles momentum is not conserved -- the walls push -- and
         its drift is ``nan``; so is the energy drift when those particles
-        move (they then do work on the fluid).
+        move (they then do work on the fluid) or when the equation of state
+        is barotropic (no internal energy is kept).
     counters : dict
         Extra tallies: ``h_failures`` (adaptive h), ``fixed_dt/policy_dt``
         (largest ratio of a fixed step to the step the timestep policy would
@@ -110,7 +111,7 @@ class RunReport:
             f"  timestep   dt in [{self.dt_min:.3g}, {self.dt_max:.3g}] (as proposed; steps cut "
             f"to land on output times not counted); bound by: {bind or '-'}",
             "  drift      energy " + (f"{self.energy_drift:.3e}" if self.energy_drift ==
-                                      self.energy_drift else "n/a (moving wall particles)")
+                                      self.energy_drift else "n/a (moving walls or a barotropic EOS)")
             + ", momentum "
             + (f"{self.momentum_drift:.3e}" if self.momentum_drift == self.momentum_drift
                else "n/a (fixed wall particles)")

@@ -532,8 +532,9 @@ class Simulation:
         c = self.conserved()
         report.conserved.append(c)
         p = self.particles
-        if p.fixed.any() and np.any(p.v[p.fixed] != 0):
-            # moving boundary particles do work on the fluid: energy is not closed
+        if p.fixed.any() and np.any(p.v[p.fixed] != 0) or self.eos.barotropic:
+            # moving boundary particles do work on the fluid, and a barotropic
+            # equation of state keeps no internal energy: the total is not closed
             report.energy_drift = float("nan")
         else:
             scale_e = max(abs(c0["E_tot"]), c0["E_kin"] + c0["E_th"] + abs(c0["E_pot"]), 1e-300)

@@ -140,17 +140,22 @@ def test_reference_jump_unit():
 
 
 def test_energy_not_judged_with_moving_walls_and_verdict():
+    from sphkit import Tait
+
+    class Sim:
+        integrator = Leapfrog()
+        eos = IdealGas(1.4)
+
     rep = RunReport()
     rep.energy_drift = float("nan")
-    r = EnergyDrift().evaluate(None, rep)
+    r = EnergyDrift().evaluate(Sim(), rep)
     assert r.passed is None
     assert verdict([r]) == "ok"
     bad = EnergyDrift(limit=1e-3)
     rep.energy_drift = 2e-3
-
-    class Sim:
-        integrator = Leapfrog()
     assert verdict([r, bad.evaluate(Sim(), rep)]) == "suspect"
+    Sim.eos = Tait()                       # barotropic: the total energy is not closed
+    assert bad.evaluate(Sim(), rep).passed is None
 
 
 def test_checks_are_per_scene():

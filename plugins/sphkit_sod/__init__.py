@@ -10,6 +10,9 @@ Registered through the ``sphkit.scenarios`` entry-point group:
 
 Both accept any left/right states, so any Riemann problem (Toro's tests
 included, see ``preset``) runs through the same code.
+
+* ``tait-pulse`` -- a stiff case: an acoustic pulse in Tait water
+  (:mod:`.tait`), against linear acoustics.
 """
 from .shocktube import LiuLiuShockTube, ShockTube, SodShockTube, PRESETS
 

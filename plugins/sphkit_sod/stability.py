@@ -5,8 +5,8 @@ from sphkit.stability import Case
 
 
 def cases():
-    """Toro's five tests, a bulk-flow test on a tube too short for it, and every
-    integrator on Toro's blast (pressure ratio 1e5)."""
+    """Toro's five tests, a bulk-flow test on a tube too short for it, every
+    integrator on Toro's blast (pressure ratio 1e5), and the stiff Tait pulse."""
     out = [
         Case("toro1-sod", "sod", {}, "ok", "Sod: density ratio 8, pressure ratio 10",
              fast=True),
@@ -28,4 +28,13 @@ def cases():
                         {"preset": "toro3", "n_left": 120, "integrator": integ}, verdict,
                         f"Toro 3 at n_left = 120 with {integ}, adaptive step",
                         fast=integ == "euler"))
+    out += [
+        Case("tait-pulse", "tait-pulse", {}, "ok",
+             "stiff EOS: an acoustic pulse in Tait water, c0 = 1480 m/s sets the step",
+             fast=True),
+        Case("tait-pulse-dt-10x", "tait-pulse", {"dt": 7.5e-6}, "suspect",
+             "the same with a fixed step 10x the Courant step: it blows up; must not be ok"),
+        Case("tait-pulse-euler", "tait-pulse", {"integrator": "euler"}, "suspect",
+             "the same with forward Euler: 3.4x the leapfrog's error"),
+    ]
     return out
