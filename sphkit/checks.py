@@ -56,7 +56,7 @@ import attrs
 import numpy as np
 
 __all__ = ["Check", "CheckResult", "EnergyDrift", "FixedStep", "ReferenceJump", "Isolated",
-           "default_checks", "verdict"]
+           "ScaledError", "default_checks", "verdict"]
 
 
 @attrs.frozen
@@ -233,6 +233,37 @@ class Isolated(Check):
             detail += (f"; over {self.fraction:.0%}: their h is below the particle "
                        "spacing or they left the fluid")
         return self._result(ok, frac, self.fraction, detail)
+
+
+class ScaledError(Check):
+    """The final L1 error of one field at most ``limit`` times a scale the scene knows.
+
+    Subclasses set ``name``, ``field`` and ``hint`` and implement
+    :meth:`scale`, returning ``(scale, what)`` -- the error a sound run is
+    measured against and its description (``scale <= 0``: not judged).
+    """
+
+    field = "rho"
+    hint = ""
+
+    def __init__(self, scenario, params, limit):
+        self.scenario, self.params, self.limit = scenario, params, float(limit)
+
+    def scale(self, sim, report) -> tuple[float, str]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def evaluate(self, sim, report):
+        e = report.final_errors.get(self.field)
+        if e is None or not e == e:
+            return self._result(None, None, self.limit, f"not judged: no {self.field} error")
+        scale, what = self.scale(sim, report)
+        if not scale > 0:
+            return self._result(None, None, self.limit, f"not judged: {what}")
+        ratio = e / scale
+        ok = ratio <= self.limit
+        return self._result(ok, ratio, self.limit,
+                            f"L1({self.field}) {e:.3g} = {ratio:.3g} x {what}"
+                            + ("" if ok else f": over {self.limit:g}x ({self.hint})"))
 
 
 def default_checks() -> list:

@@ -5,7 +5,7 @@ import numpy as np
 
 from sphkit import (IdealGas, MonaghanViscosity, Particles, Simulation, TimestepPolicy,
                     get_kernel, get_integrator)
-from sphkit.checks import Check
+from sphkit.checks import Check, ScaledError
 from sphkit.errors import ParameterError, did_you_mean
 from sphkit.scenarios import Param, Scenario
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
@@ -318,7 +318,7 @@ class RiemannEnds(Check):
         return self._result(ok, room, 0.0, detail)
 
 
-class RiemannError(Check):
+class RiemannError(ScaledError):
     r"""The density error is what the resolution should give, not a multiple of it.
 
     With :math:`\Delta x` the coarser initial spacing and
@@ -333,30 +333,22 @@ class RiemannError(Check):
     """
 
     name = "riemann-error"
+    hint = ("what this resolution gives on the other Riemann problems: an unstable "
+            "integrator, a too long step, or the ends' disturbance")
 
     def __init__(self, scenario, params, limit=3.0):
-        self.scenario, self.params, self.limit = scenario, params, float(limit)
+        super().__init__(scenario, params, limit)
 
-    def evaluate(self, sim, report):
-        e = report.final_errors.get("rho")
-        if e is None or not e == e:
-            return self._result(None, None, self.limit, "not judged: no density error")
-        solver = self.scenario.solver(self.params)
+    def scale(self, sim, report):
         x = sim.particles.x[:, 0]
         xl, xr = self.scenario.end_reach(self.params, report.t_end, float(sim.particles.h.max()))
         grid = np.linspace(max(xl, x.min()), min(xr, x.max()), 2001)
-        rho = np.asarray(solver.sample(grid, report.t_end)["rho"], float)
-        scale = max(self.scenario.spacing(self.params)) * float(np.ptp(rho))
-        if not scale > 0:
-            return self._result(None, None, self.limit, "not judged: a uniform state")
-        ratio = e / scale
-        ok = ratio <= self.limit
-        return self._result(ok, ratio, self.limit,
-                            f"L1(rho) {e:.3g} = {ratio:.2f} x (spacing {max(self.scenario.spacing(self.params)):.3g} "
-                            f"x density range {np.ptp(rho):.3g})"
-                            + ("" if ok else f": over {self.limit:g}x what this resolution "
-                               "gives on the other Riemann problems (an unstable integrator, "
-                               "a too long step, or the ends' disturbance)"))
+        rho = np.asarray(self.scenario.solver(self.params).sample(grid, report.t_end)["rho"],
+                         float)
+        dx = max(self.scenario.spacing(self.params))
+        if not np.ptp(rho) > 0:
+            return 0.0, "a uniform state"
+        return dx * float(np.ptp(rho)), f"(spacing {dx:.3g} x density range {np.ptp(rho):.3g})"
 
 
 class LiuLiuShockTube(ShockTube):

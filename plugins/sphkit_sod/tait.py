@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from sphkit import Box, CubicSpline, Particles, Simulation, Tait, TimestepPolicy, get_integrator
-from sphkit.checks import Check
+from sphkit.checks import ScaledError
 from sphkit.errors import ParameterError
 from sphkit.scenarios import Param, Scenario
 from sphkit.smoothing import ConstantH
@@ -111,27 +111,20 @@ class TaitPulse(Scenario):
         return sim
 
 
-class AcousticError(Check):
+class AcousticError(ScaledError):
     """L1 of the density error at most ``limit`` times the L1 of the pulse itself.
 
     Measured at the defaults (400 particles, leapfrog, adaptive step): 0.011.
     """
 
     name = "acoustic"
+    hint = "the step, the resolution or the integrator cannot carry the wave"
 
     def __init__(self, scenario, params, limit=0.05):
-        self.scenario, self.params, self.limit = scenario, params, float(limit)
+        super().__init__(scenario, params, limit)
 
-    def evaluate(self, sim, report):
-        e = report.final_errors.get("rho")
-        if e is None or not e == e:
-            return self._result(None, None, self.limit, "not judged: no density error")
+    def scale(self, sim, report):
         dx = 1.0 / self.params["n"]
         x = (np.arange(self.params["n"]) + 0.5) * dx
         scale = float(np.sum(self.scenario.excess(self.params, x)) * dx)
-        ratio = e / scale
-        ok = ratio <= self.limit
-        return self._result(ok, ratio, self.limit,
-                            f"L1(rho) {e:.3g} = {ratio:.3f} x the pulse's {scale:.3g}"
-                            + ("" if ok else f": over {self.limit:g}x (the step, the "
-                               "resolution or the integrator cannot carry the wave)"))
+        return scale, f"the pulse's {scale:.3g}"
