@@ -273,7 +273,9 @@ def _walk(xs, ms, hs, links, node, group_size, use_quad, stack_size, cap):
     three lists: accepted nodes (multipoles), particles of leaves wholly
     beyond every softening length (Newtonian pairs) and particles of the
     other leaves (softened pairs, the group's own particles among them).
-    Every particle of the group then sums the three lists, in list order.
+    Without quadrupoles an accepted node is a point mass and joins the
+    Newtonian list. Every particle of the group then sums the three lists,
+    in list order.
     A list that fills up is summed and emptied, and the walk goes on.
 
     Returns ``acc`` (N, 3) and ``pot`` (N,) per unit G, in sorted order.
@@ -333,7 +335,7 @@ def _walk(xs, ms, hs, links, node, group_size, use_quad, stack_size, cap):
                         ey = max(gly - cy, 0.0, cy - guy)
                         ez = max(glz - cz, 0.0, cz - guz)
                         accept = ex * ex + ey * ey + ez * ez > node[nd, 3]
-                    if accept:
+                    if accept and use_quad:
                         mp[0, nm] = cx
                         mp[1, nm] = cy
                         mp[2, nm] = cz
@@ -341,6 +343,13 @@ def _walk(xs, ms, hs, links, node, group_size, use_quad, stack_size, cap):
                             mp[3 + q, nm] = node[nd, 11 + q]
                         nm += 1
                         full = nm == cap
+                    elif accept:   # a monopole is a point mass: a Newtonian entry
+                        nw[0, nn] = cx
+                        nw[1, nn] = cy
+                        nw[2, nn] = cz
+                        nw[3, nn] = node[nd, 11]
+                        nn += 1
+                        full = nn == cap
                     elif links[nd, 1] == 0:
                         j0 = links[nd, 2]
                         j1 = links[nd, 3]
@@ -381,36 +390,23 @@ def _walk(xs, ms, hs, links, node, group_size, use_quad, stack_size, cap):
                         ay = 0.0
                         az = 0.0
                         ph = 0.0
-                        if use_quad:
-                            for k in range(nm):
-                                rx = xi - mp[0, k]
-                                ry = yi - mp[1, k]
-                                rz = zi - mp[2, k]
-                                inv_r2 = 1.0 / (rx * rx + ry * ry + rz * rz)
-                                inv_r = math.sqrt(inv_r2)
-                                mi = mp[3, k] * inv_r
-                                qrx = mp[4, k] * rx + mp[7, k] * ry + mp[8, k] * rz
-                                qry = mp[7, k] * rx + mp[5, k] * ry + mp[9, k] * rz
-                                qrz = mp[8, k] * rx + mp[9, k] * ry + mp[6, k] * rz
-                                rqr = rx * qrx + ry * qry + rz * qrz
-                                inv_r5 = inv_r * inv_r2 * inv_r2
-                                c7 = (mi + 2.5 * rqr * inv_r5) * inv_r2
-                                ax += qrx * inv_r5 - c7 * rx
-                                ay += qry * inv_r5 - c7 * ry
-                                az += qrz * inv_r5 - c7 * rz
-                                ph -= mi + 0.5 * rqr * inv_r5
-                        else:
-                            for k in range(nm):
-                                rx = xi - mp[0, k]
-                                ry = yi - mp[1, k]
-                                rz = zi - mp[2, k]
-                                inv_r2 = 1.0 / (rx * rx + ry * ry + rz * rz)
-                                mi = mp[3, k] * math.sqrt(inv_r2)
-                                c3 = mi * inv_r2
-                                ax -= c3 * rx
-                                ay -= c3 * ry
-                                az -= c3 * rz
-                                ph -= mi
+                        for k in range(nm):
+                            rx = xi - mp[0, k]
+                            ry = yi - mp[1, k]
+                            rz = zi - mp[2, k]
+                            inv_r2 = 1.0 / (rx * rx + ry * ry + rz * rz)
+                            inv_r = math.sqrt(inv_r2)
+                            mi = mp[3, k] * inv_r
+                            qrx = mp[4, k] * rx + mp[7, k] * ry + mp[8, k] * rz
+                            qry = mp[7, k] * rx + mp[5, k] * ry + mp[9, k] * rz
+                            qrz = mp[8, k] * rx + mp[9, k] * ry + mp[6, k] * rz
+                            rqr = rx * qrx + ry * qry + rz * qrz
+                            inv_r5 = inv_r * inv_r2 * inv_r2
+                            c7 = (mi + 2.5 * rqr * inv_r5) * inv_r2
+                            ax += qrx * inv_r5 - c7 * rx
+                            ay += qry * inv_r5 - c7 * ry
+                            az += qrz * inv_r5 - c7 * rz
+                            ph -= mi + 0.5 * rqr * inv_r5
                         for k in range(nn):
                             dx = xi - nw[0, k]
                             dy = yi - nw[1, k]
