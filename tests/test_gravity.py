@@ -272,6 +272,22 @@ def test_tree_quadrupole_helps(tree_cls):
     assert errs[1] < 0.5 * errs[0]
 
 
+def test_tree_monopoles_fill_the_lists(tree_cls):
+    """Monopoles share the Newtonian list with leaf particles: on 2e4 widely spread
+    particles that list fills up during the walk (a leaf once filled it exactly and
+    the next monopole was written past its end, corrupting memory). The walk must
+    empty the list and go on: finite forces, close to the direct sum."""
+    rng = _rng(3)
+    n = 20_000
+    x, m, h = rng.normal(size=(n, 3)), rng.random(n) + 0.5, 0.02 + 0.05 * rng.random(n)
+    a_dir, _ = DirectGravity().accelerations(x, m, h)
+    a, phi = tree_cls(quadrupole=False).accelerations(x, m, h)
+    err = np.linalg.norm(a - a_dir, axis=1) / np.linalg.norm(a_dir, axis=1)
+    print(f"monopole tree: median {np.median(err):.2e}, p99 {np.percentile(err, 99):.2e}")
+    assert np.all(np.isfinite(a)) and np.all(np.isfinite(phi))
+    assert np.median(err) < 1e-2
+
+
 def test_tree_momentum_small(planet, tree_cls):
     x, m, h, *_ = planet
     a, _ = tree_cls().accelerations(x, m, h)

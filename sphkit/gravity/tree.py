@@ -360,6 +360,8 @@ def _walk(xs, ms, hs, links, node, group_size, use_quad, stack_size, cap):
                                 nw[2, nn] = xs[j, 2]
                                 nw[3, nn] = ms[j]
                                 nn += 1
+                            # a monopole may be appended next: keep room for it
+                            full = nn == cap
                         elif not beyond and ns + (j1 - j0) <= cap:
                             for j in range(j0, j1):
                                 sf[0, ns] = xs[j, 0]
