@@ -174,7 +174,42 @@ def _build(keys, lo, side, leaf_size, levels, cap):
     return links[:nnodes].copy(), cen[:nnodes].copy()
 
 
-def _moments(xs, ms, hs, links, cen, side, theta):
+def _extents(xs, hs, first, last):
+    """Bounding box and largest h of each particle range ``first[k]:last[k]``.
+
+    Returns (K, 7): lower corner, upper corner, largest h. One definition for
+    the tree's nodes (:func:`_moments`) and the walk's groups (:func:`_walk`).
+    """
+    nk = first.shape[0]
+    out = np.empty((nk, 7))
+    for k in prange(nk):
+        s = first[k]
+        lx = np.inf
+        ly = np.inf
+        lz = np.inf
+        ux = -np.inf
+        uy = -np.inf
+        uz = -np.inf
+        hm = 0.0
+        for j in range(s, last[k]):
+            lx = min(lx, xs[j, 0])
+            ly = min(ly, xs[j, 1])
+            lz = min(lz, xs[j, 2])
+            ux = max(ux, xs[j, 0])
+            uy = max(uy, xs[j, 1])
+            uz = max(uz, xs[j, 2])
+            hm = max(hm, hs[j])
+        out[k, 0] = lx
+        out[k, 1] = ly
+        out[k, 2] = lz
+        out[k, 3] = ux
+        out[k, 4] = uy
+        out[k, 5] = uz
+        out[k, 6] = hm
+    return out
+
+
+def _moments(xs, ms, links, box, cen, side, theta):
     """Per node: centre of mass, squared opening radius, bounding box, h_max, mass, quadrupole.
 
     Packed in one (n_nodes, 18) array so that a node's data sit in two or
@@ -192,26 +227,12 @@ def _moments(xs, ms, hs, links, cen, side, theta):
         sx = 0.0
         sy = 0.0
         sz = 0.0
-        hm = 0.0
-        lx = np.inf
-        ly = np.inf
-        lz = np.inf
-        ux = -np.inf
-        uy = -np.inf
-        uz = -np.inf
         for j in range(s, e):
             mj = ms[j]
             mt += mj
             sx += mj * xs[j, 0]
             sy += mj * xs[j, 1]
             sz += mj * xs[j, 2]
-            hm = max(hm, hs[j])
-            lx = min(lx, xs[j, 0])
-            ly = min(ly, xs[j, 1])
-            lz = min(lz, xs[j, 2])
-            ux = max(ux, xs[j, 0])
-            uy = max(uy, xs[j, 1])
-            uz = max(uz, xs[j, 2])
         if mt > 0.0:
             cx = sx / mt
             cy = sy / mt
@@ -247,13 +268,8 @@ def _moments(xs, ms, hs, links, cen, side, theta):
         node[nd, 1] = cy
         node[nd, 2] = cz
         node[nd, 3] = ro * ro
-        node[nd, 4] = lx
-        node[nd, 5] = ly
-        node[nd, 6] = lz
-        node[nd, 7] = ux
-        node[nd, 8] = uy
-        node[nd, 9] = uz
-        node[nd, 10] = hm
+        for q in range(7):   # bounding box and largest h (:func:`_extents`)
+            node[nd, 4 + q] = box[nd, q]
         node[nd, 11] = mt
         node[nd, 12] = qxx
         node[nd, 13] = qyy
@@ -264,11 +280,13 @@ def _moments(xs, ms, hs, links, cen, side, theta):
     return node
 
 
-def _walk(xs, ms, hs, links, node, group_size, use_quad, stack_size, cap):
+def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap):
     """Tree walk per group of ``group_size`` consecutive (sorted) particles.
 
     ``links`` (n_nodes, 5) holds first child, number of children, first and
-    one-past-last particle, level (:func:`_build`); ``node`` is the packed array of :func:`_moments`.
+    one-past-last particle, level (:func:`_build`); ``node`` is the packed array of
+    :func:`_moments`; ``gbox`` (n_groups, 7) each group's bounding box and
+    largest h (:func:`_extents`).
     Each group walks the tree once against its bounding box and collects
     three lists: accepted nodes (multipoles), particles of leaves wholly
     beyond every softening length (Newtonian pairs) and particles of the
@@ -294,21 +312,13 @@ def _walk(xs, ms, hs, links, node, group_size, use_quad, stack_size, cap):
         for g in range(t * per, min(ng, (t + 1) * per)):
             i0 = g * group_size
             i1 = min(n, i0 + group_size)
-            glx = xs[i0, 0]
-            gly = xs[i0, 1]
-            glz = xs[i0, 2]
-            gux = glx
-            guy = gly
-            guz = glz
-            ghm = hs[i0]
-            for i in range(i0 + 1, i1):
-                glx = min(glx, xs[i, 0])
-                gly = min(gly, xs[i, 1])
-                glz = min(glz, xs[i, 2])
-                gux = max(gux, xs[i, 0])
-                guy = max(guy, xs[i, 1])
-                guz = max(guz, xs[i, 2])
-                ghm = max(ghm, hs[i])
+            glx = gbox[g, 0]
+            gly = gbox[g, 1]
+            glz = gbox[g, 2]
+            gux = gbox[g, 3]
+            guy = gbox[g, 4]
+            guz = gbox[g, 5]
+            ghm = gbox[g, 6]
             nm = 0
             nn = 0
             ns = 0
@@ -463,6 +473,7 @@ def _kernels():
         _KERNELS = types.SimpleNamespace(
             keys=par(_morton_keys),
             build=numba.njit(cache=True)(_build),
+            extents=par(_extents),
             moments=par(_moments),
             walk=numba.njit(cache=True, parallel=True, fastmath=set(FASTMATH), error_model="numpy")(_walk),
         )
@@ -575,8 +586,12 @@ class TreeGravity(Gravity):
             if links.shape[0]:
                 break
             cap *= 4
-        node = k.moments(xs, ms, hs, links, cen, side, float(self.theta))
-        acc, pot = k.walk(xs, ms, hs, links, node, int(self.group_size), bool(self.quadrupole),
+        node = k.moments(xs, ms, links, k.extents(xs, hs, links[:, 2], links[:, 3]), cen, side,
+                         float(self.theta))
+        gs = int(self.group_size)
+        g0 = np.arange(0, n, gs, dtype=np.int64)
+        gbox = k.extents(xs, hs, g0, np.minimum(g0 + gs, n))
+        acc, pot = k.walk(xs, ms, hs, links, node, gbox, gs, bool(self.quadrupole),
                           8 * (LEVELS + 2), 2048)
         G = float(self.G)
         a = np.empty_like(acc)
