@@ -15,7 +15,7 @@ import numpy as np
 
 from . import softening as _soft
 
-__all__ = ["pair_softening", "pair_gravity", "pair_gravity_select", "direct_sum", "FASTMATH"]
+__all__ = ["pair_softening", "pair_gravity_select", "direct_sum", "FASTMATH"]
 
 #: the fast-math flags of the gravity loops: reassociation and FMA contraction
 #: (so that sums over pairs vectorise), no finite-math assumptions
@@ -29,20 +29,6 @@ _outer = _inline(_soft._outer)
 # compiled namespace instead of the numpy one
 pair_softening = _jit(types.FunctionType(_soft.pair_softening.__code__, globals(),
                                          "pair_softening"))
-
-
-@_inline
-def pair_gravity(r2, hi, hj):
-    """``(f/r, phi)`` per unit G m_j of one pair: Newtonian beyond 2 max(h_i, h_j),
-    else the mean of the two particles' softened kernels (symmetric in i, j)."""
-    hm = 2.0 * max(hi, hj)
-    r = math.sqrt(r2)
-    if r2 >= hm * hm:
-        inv_r = 1.0 / r
-        return inv_r * inv_r * inv_r, -inv_r
-    f1, p1 = pair_softening(r, hi)
-    f2, p2 = pair_softening(r, hj)
-    return 0.5 * (f1 + f2), 0.5 * (p1 + p2)
 
 
 @_inline
@@ -62,14 +48,15 @@ def _softened(r, inv_r, h, ih):
 
 @_inline
 def pair_gravity_select(r2, hi, ihi, hj, ihj):
-    """:func:`pair_gravity` without branches, given also 1/h of both particles.
+    """``(f/r, phi)`` per unit G m_j of one pair, given h and 1/h of both particles.
 
-    For loops over lists where many pairs are softened (the tree's near
-    leaves): there a vectorised loop that evaluates every piece beats one
-    that branches (0.56 against 0.90 s for a 10^5 tree walk, measured);
-    where nearly every pair is Newtonian (the direct sum) the branch wins.
-    Exactly Newtonian beyond 2 max(h_i, h_j) (the mean of two equal values
-    is that value).
+    Newtonian beyond 2 max(h_i, h_j), else the mean of the two particles'
+    softened kernels (symmetric in i, j). Free of branches: every piece is
+    evaluated and one selected, so that loops over many softened pairs (the
+    direct sum's and the tree's softened lists) vectorise; for a 10^5 tree
+    walk 0.56 s against 0.90 s with a branch per pair, measured. Exactly
+    Newtonian beyond 2 max(h_i, h_j) (the mean of two equal values is that
+    value).
     """
     r = math.sqrt(r2)
     inv_r = 1.0 / r
@@ -78,9 +65,9 @@ def pair_gravity_select(r2, hi, ihi, hj, ihj):
     return 0.5 * (f1 + f2), 0.5 * (p1 + p2)
 
 
-# reassociation and FMA contraction let the j-sum vectorise (1.5x measured); no
-# finite-math assumptions. Each target's sum is still one fixed sequence of
-# operations, so results do not depend on the thread count.
+# reassociation and FMA contraction let the j-sums vectorise; no finite-math
+# assumptions. Each target's sums are still one fixed sequence of operations,
+# so results do not depend on the thread count.
 @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=set(FASTMATH))
 def direct_sum(xs, ms, hs):
     """Per unit G: acceleration (N, 3) and potential (N,) over all pairs j != i.
@@ -89,32 +76,77 @@ def direct_sum(xs, ms, hs):
     particles' kernels), so each pair force is the same number seen from
     either side: momentum and angular momentum are conserved to round-off.
     Results do not depend on the thread count.
+
+    Each target sums in two loops that the compiler vectorises: every pair
+    as Newtonian with the softened ones (r < 2 max(h_i, h_j), the self-pair
+    among them) masked to zero, then the softened pairs, gathered first into
+    contiguous buffers, with the branch-free :func:`pair_gravity_select`.
+    Measured on the default collision's 1200 particles (8 % of the pairs
+    softened), one thread: 2.8 ns per pair for the first loop, 1.3 ns for
+    the gathering and 12 ns per softened pair, against 10 ns per pair for
+    one loop that branches per pair.
     """
     n = ms.shape[0]
+    X = np.ascontiguousarray(xs[:, 0])
+    Y = np.ascontiguousarray(xs[:, 1])
+    Z = np.ascontiguousarray(xs[:, 2])
+    H2 = 4.0 * hs * hs
+    IH = 1.0 / hs
     acc = np.empty((n, 3))
     pot = np.empty(n)
-    for i in numba.prange(n):
-        xi = xs[i, 0]
-        yi = xs[i, 1]
-        zi = xs[i, 2]
-        hi = hs[i]
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        ph = 0.0
-        for j in range(n):
-            dx = xi - xs[j, 0]
-            dy = yi - xs[j, 1]
-            dz = zi - xs[j, 2]
-            fr, phi = pair_gravity(dx * dx + dy * dy + dz * dz, hi, hs[j])
-            mj = ms[j] if j != i else 0.0   # the self-pair adds nothing
-            fm = mj * fr
-            ax -= fm * dx
-            ay -= fm * dy
-            az -= fm * dz
-            ph += mj * phi
-        acc[i, 0] = ax
-        acc[i, 1] = ay
-        acc[i, 2] = az
-        pot[i] = ph
+    block = 64                       # targets per task: the buffers are allocated once per task
+    for b in numba.prange((n + block - 1) // block):
+        buf = np.empty((6, n))       # softened partners: x, y, z, m, h, 1/h
+        for i in range(b * block, min(n, (b + 1) * block)):
+            xi = X[i]
+            yi = Y[i]
+            zi = Z[i]
+            h2i = H2[i]
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            ph = 0.0
+            for j in range(n):
+                dx = xi - X[j]
+                dy = yi - Y[j]
+                dz = zi - Z[j]
+                r2 = dx * dx + dy * dy + dz * dz
+                far = r2 >= max(h2i, H2[j])
+                inv_r = 1.0 / math.sqrt(r2 if far else 1.0)
+                mi = (ms[j] if far else 0.0) * inv_r
+                c3 = mi * inv_r * inv_r
+                ax -= c3 * dx
+                ay -= c3 * dy
+                az -= c3 * dz
+                ph -= mi
+            ns = 0
+            for j in range(n):
+                dx = xi - X[j]
+                dy = yi - Y[j]
+                dz = zi - Z[j]
+                if dx * dx + dy * dy + dz * dz < max(h2i, H2[j]) and j != i:
+                    buf[0, ns] = X[j]
+                    buf[1, ns] = Y[j]
+                    buf[2, ns] = Z[j]
+                    buf[3, ns] = ms[j]
+                    buf[4, ns] = hs[j]
+                    buf[5, ns] = IH[j]
+                    ns += 1
+            hi = hs[i]
+            ihi = IH[i]
+            for k in range(ns):
+                dx = xi - buf[0, k]
+                dy = yi - buf[1, k]
+                dz = zi - buf[2, k]
+                fr, phi = pair_gravity_select(dx * dx + dy * dy + dz * dz, hi, ihi,
+                                              buf[4, k], buf[5, k])
+                fm = buf[3, k] * fr
+                ax -= fm * dx
+                ay -= fm * dy
+                az -= fm * dz
+                ph += buf[3, k] * phi
+            acc[i, 0] = ax
+            acc[i, 1] = ay
+            acc[i, 2] = az
+            pot[i] = ph
     return acc, pot
