@@ -113,12 +113,13 @@ def main(argv=None) -> int:
 
     import numba
     from sphkit.gravity.tree import TreeGravity
+    from sphkit._threads import threads as sphkit_threads
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average at start {load:.2f} (other processes share the CPUs: wall times "
           "scale with it)")
     print(f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, "
-          f"{os.cpu_count()} CPUs, numba threads {numba.get_num_threads()}; "
+          f"{os.cpu_count()} CPUs, threads {sphkit_threads()}; "
           f"{platform.processor() or platform.machine()}")
     print(f"polytrope planet, seed {SEED}; tree theta = {args.theta}, quadrupole, leaf_size 8\n")
 

@@ -17,6 +17,7 @@ from .integrators import (INTEGRATORS, Euler, ExplicitRK, Heun, Integrator, Leap
 from .kernels import KERNELS, CubicSpline, Kernel, QuinticSpline, WendlandC2, WendlandC4, get_kernel
 from .neighbours import Box, find_pairs
 from .observers import Observer, ProgressBar, Recorder, SnapshotObserver
+from ._threads import set_threads
 from .particles import Particles
 from .report import RunReport
 from .scenarios import Param, Scenario, get_scenario, registry
@@ -24,12 +25,6 @@ from .simulation import Simulation
 from .smoothing import AdaptiveH, ConstantH, SmoothingLength
 from .timestep import CFL, EnergyCriterion, ForceCriterion, TimestepPolicy
 from .viscosity import MonaghanViscosity, Viscosity
-
-
-def set_threads(n):
-    """Threads of the compiled loops (``None``: every core); see :mod:`sphkit.engine`."""
-    from .engine import set_threads as _set
-    _set(n)
 
 
 def study(name, **kwargs):

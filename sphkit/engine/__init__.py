@@ -12,9 +12,10 @@ numpy reference path (:mod:`sphkit.neighbours`, :mod:`sphkit.hydro`,
 - **forces**: pressure and viscous accelerations, du/dt, the signal speed
   and, with self-gravity and an adaptive h, the softening's grad-h term, in
   one pass per particle;
-- **threads**: numba's parallel loops over particles. Every particle's
-  sums run over its own list in a fixed order, so results are bit-identical
-  for any thread count.
+- **threads**: the loops are compiled ``nogil`` over index ranges and run
+  on a pool of threads (:mod:`sphkit._threads`). Every particle's sums run
+  over its own list in a fixed order, so results are bit-identical for any
+  thread count.
 
 The loops are compiled from the components' own definitions
 (:mod:`sphkit.engine.codegen`); the equation of state is evaluated on whole
@@ -27,10 +28,11 @@ Thread count: :func:`set_threads`, the environment variable
 from __future__ import annotations
 
 import logging
-import os
 
 import numpy as np
 
+from .. import _threads
+from .._threads import run, set_threads
 from ..errors import ParameterError
 
 __all__ = ["CompiledEngine", "set_threads", "threads", "available", "COMPILED_ABOVE"]
@@ -43,11 +45,10 @@ __all__ = ["CompiledEngine", "set_threads", "threads", "available", "COMPILED_AB
 COMPILED_ABOVE = {1: 1000, 2: 200, 3: 200}
 
 #: scenes whose neighbour lists hold fewer entries than this run the loops on one
-#: thread (~0.5 ms of work per pass, where waking the pool costs as much)
+#: thread (~0.5 ms of work per pass, where handing chunks to the pool costs as much)
 SERIAL_BELOW = 50_000
 
 _log = logging.getLogger("sphkit.engine")
-_threads_wanted: int | None = None
 
 
 def available() -> bool:
@@ -56,52 +57,9 @@ def available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
-def _env_threads():
-    raw = os.environ.get("SPHKIT_THREADS")
-    if raw is None or raw == "":
-        return None
-    try:
-        n = int(raw)
-    except ValueError:
-        raise ParameterError(f"SPHKIT_THREADS = {raw!r}; expected a whole number >= 1") from None
-    if n < 1:
-        raise ParameterError(f"SPHKIT_THREADS = {raw!r}; expected a whole number >= 1")
-    return n
-
-
-def _apply_threads():
-    import numba
-
-    n = _threads_wanted if _threads_wanted is not None else _env_threads()
-    top = numba.config.NUMBA_NUM_THREADS
-    if n is None:
-        n = top
-    if n > top:
-        raise ParameterError(f"threads = {n}; this machine allows at most {top} "
-                             "(NUMBA_NUM_THREADS)")
-    numba.set_num_threads(n)
-    return n
-
-
-def set_threads(n: int | None) -> None:
-    """Number of threads of the compiled loops (``None``: every core).
-
-    Overrides ``SPHKIT_THREADS``. Results do not depend on it.
-    """
-    global _threads_wanted
-    if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
-        raise ParameterError(f"threads = {n!r}; expected a whole number >= 1 or None")
-    _threads_wanted = None if n is None else int(n)
-    import sys
-    if "numba" in sys.modules:
-        _apply_threads()
-
-
 def threads() -> int:
-    """Threads the compiled loops will use."""
-    if not available():
-        return 1
-    return _apply_threads()
+    """Threads the compiled loops will use (see :mod:`sphkit._threads`)."""
+    return _threads.threads()
 
 
 class CompiledEngine:
@@ -145,7 +103,7 @@ class CompiledEngine:
         self.adaptive = type(smoothing) is AdaptiveH
         self.skin = float(skin)
         self.leaf_size = int(leaf_size)
-        self.n_threads = _apply_threads()
+        self.n_threads = _threads.threads()
         self.mod = codegen.generate(kernel, viscosity)
         from . import neighbours
         self._nb = neighbours
@@ -203,7 +161,8 @@ class CompiledEngine:
         if same_order and self.lists is not None:
             # the previous counts in the same order bound the new ones closely
             guess = (np.diff(self.lists.offsets) * 1.25).astype(np.int64) + 8
-        self.lists = self._nb.build_lists(xs, R, self.per, self.L, self.leaf_size, guess)
+        self.lists = self._nb.build_lists(xs, R, self.per, self.L, self.leaf_size, guess,
+                                          nthreads=self._nthreads())
         self.rebuilds += 1
 
     def _prepare(self, x, h):
@@ -238,40 +197,24 @@ class CompiledEngine:
         return out
 
     # ---------------------------------------------------------------- passes
-    def _serial(self, n):
-        """Below ``serial_below`` neighbour-list entries the loops run on one thread:
-        waking the thread pool costs more than it saves there (same results)."""
-        import numba
-        work = len(self.lists) if self.lists is not None else 50 * n
-        before = numba.get_num_threads()
-        if work < self.serial_below and before > 1:
-            numba.set_num_threads(1)
-            return before
-        return 0
-
-    def _restore(self, before):
-        if before:
-            import numba
-            numba.set_num_threads(before)
+    def _nthreads(self):
+        """Threads for the next pass: one below ``serial_below`` neighbour-list
+        entries, where handing out chunks costs more than it saves (same results)."""
+        self.n_threads = _threads.threads()
+        if self.lists is not None and len(self.lists) < self.serial_below:
+            return 1
+        return self.n_threads
 
     def density(self, x, m, h):
         """Density and h: ``DensityResult`` with ``pairs=None`` (original order)."""
-        was = self._serial(np.shape(m)[0])
-        try:
-            return self._density(x, m, h)
-        finally:
-            self._restore(was)
+        return self._density(x, m, h)
 
     def forces(self, v, p, c, G=None):
         """``(a, dudt, vsig, n_pairs)`` in original order, after :meth:`density`.
 
         ``G`` (not None) adds the softening's grad-h term of self-gravity.
         """
-        was = self._serial(np.shape(p)[0])
-        try:
-            return self._forces(v, p, c, G)
-        finally:
-            self._restore(was)
+        return self._forces(v, p, c, G)
 
     def _density(self, x, m, h):
         from ..smoothing import DensityResult
@@ -292,10 +235,9 @@ class CompiledEngine:
             widened = False
             for _ in range(s.max_iter):
                 L = self.lists
-                mod.density_adaptive(xs, ms, h0, L.offsets, L.nbr, L.R, disp, self.per,
-                                     self.L, float(s.eta), float(s.tol), int(s.max_iter),
-                                     float(s.h_min), float(s.h_max), h_out, rho, drho, active,
-                                     overflow)
+                run(mod.density_adaptive, n, xs, ms, h0, L.offsets, L.nbr, L.R, disp, self.per,
+                    self.L, float(s.eta), float(s.tol), int(s.max_iter), float(s.h_min),
+                    float(s.h_max), h_out, rho, drho, active, overflow, nthreads=self._nthreads())
                 if not overflow.any():
                     break
                 # some h outgrew its list: widen those radii and solve again from there
@@ -317,9 +259,9 @@ class CompiledEngine:
                 h1, r1, d1 = np.empty(n), np.empty(n), np.empty(n)
                 a1 = np.zeros(n, dtype=np.bool_)
                 o1 = np.zeros(n, dtype=np.bool_)
-                mod.density_adaptive(xs, ms, h_out, L.offsets, L.nbr, L.R, 0.0, self.per,
-                                     self.L, float(s.eta), float(s.tol), 0, float(s.h_min),
-                                     float(s.h_max), h1, r1, d1, a1, o1)
+                run(mod.density_adaptive, n, xs, ms, h_out, L.offsets, L.nbr, L.R, 0.0,
+                    self.per, self.L, float(s.eta), float(s.tol), 0, float(s.h_min),
+                    float(s.h_max), h1, r1, d1, a1, o1, nthreads=self._nthreads())
                 rho[out], drho[out], active[out] = r1[out], d1[out], True
                 widened = False
             if widened:
@@ -330,8 +272,8 @@ class CompiledEngine:
             hs = h_out
         else:
             rho = np.empty(n)
-            mod.density_constant(xs, ms, hs, self.lists.offsets, self.lists.nbr, self.per,
-                                 self.L, rho)
+            run(mod.density_constant, n, xs, ms, hs, self.lists.offsets, self.lists.nbr,
+                self.per, self.L, rho, nthreads=self._nthreads())
             omega = None
             failed_s = np.zeros(0, dtype=np.int64)
         self._s = {"xs": xs, "ms": ms, "hs": hs, "rho": rho, "omega": omega}
@@ -349,20 +291,24 @@ class CompiledEngine:
         ps = np.ascontiguousarray(p[o], dtype=float)
         cs = np.ascontiguousarray(c[o], dtype=float)
         L = self.lists
+        nt = self._nthreads()
         omega = s["omega"] if s["omega"] is not None else np.ones(0)
         if G is not None and s["omega"] is not None:
             zeta = np.empty(n)
-            mod.softening_zeta(s["xs"], s["ms"], s["hs"], s["rho"], L.offsets, L.nbr, self.per,
-                               self.L, zeta)
+            run(mod.softening_zeta, n, s["xs"], s["ms"], s["hs"], s["rho"], L.offsets, L.nbr,
+                self.per, self.L, zeta, nthreads=nt)
         else:
             zeta = np.zeros(0)
+        A, Z, gn, ih = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        run(mod.pair_factors, n, ps, s["rho"], omega, zeta, s["hs"], self.adaptive, A, Z, gn, ih,
+            nthreads=1)
         a = np.empty((n, self.kernel.dim))
         du = np.empty(n)
         vsig = np.empty(n)
         nn = np.empty(n, dtype=np.int64)
-        mod.forces(s["xs"], vs, s["ms"], s["hs"], s["rho"], ps, cs, omega, zeta,
-                   float(G) if G is not None else 0.0, self.adaptive, L.offsets, L.nbr,
-                   self.per, self.L, a, du, vsig, nn)
+        run(mod.forces, n, s["xs"], vs, s["ms"], s["hs"], s["rho"], cs, A, Z, gn, ih,
+            float(G) if G is not None else 0.0, self.adaptive, zeta.shape[0] == n, L.offsets,
+            L.nbr, self.per, self.L, a, du, vsig, nn, nthreads=nt)
         un = self._unsort
         return un(a), un(du), un(vsig), int(nn.sum()) // 2
 

@@ -11,7 +11,9 @@ every function below with numba.
 
 All loops gather: particle ``i`` sums over its own neighbour list, so each
 thread writes only its own particles and the result does not depend on the
-number of threads. Pair terms are evaluated from quantities symmetric in
+number of threads. Every loop runs over an index range ``[i0, i1)``, its
+last two arguments; :func:`sphkit._threads.run` hands the ranges to threads
+(the functions are compiled ``nogil``). Pair terms are evaluated from quantities symmetric in
 ``i`` and ``j`` (the same floating-point numbers from either side), so the
 pairwise forces are antisymmetric and total momentum is conserved to
 round-off.
@@ -22,8 +24,6 @@ The formulas are those of :mod:`sphkit.hydro` (the numpy reference) and
 import math
 
 import numpy as np
-
-prange = range
 
 # <components>
 DIM = 3
@@ -92,14 +92,13 @@ def _sums(xs, ms, offsets, nbr, per, L, i, hh):
 
 
 def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_iter,
-                     h_min, h_max, h_out, rho_out, drho_out, active_out, overflow_out):
+                     h_min, h_max, h_out, rho_out, drho_out, active_out, overflow_out, i0, i1):
     """Per-particle h-rho Newton-Raphson solve (AdaptiveH), fused with the sums.
 
     A particle whose h would outgrow the list's validity
     (K_SUPPORT h + 2 disp > R_i) stops with ``overflow_out[i] = True``.
     """
-    n = ms.shape[0]
-    for i in prange(n):
+    for i in range(i0, i1):
         hh = min(max(h0[i], h_min), h_max)
         lo = h_min
         hi = h_max
@@ -143,10 +142,9 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
         overflow_out[i] = overflow
 
 
-def density_constant(xs, ms, hs, offsets, nbr, per, L, rho_out):
+def density_constant(xs, ms, hs, offsets, nbr, per, L, rho_out, i0, i1):
     """rho_i = m_i W(0, h_i) + sum_j m_j W(r_ij, (h_i + h_j)/2) (ConstantH)."""
-    n = ms.shape[0]
-    for i in prange(n):
+    for i in range(i0, i1):
         hi = hs[i]
         rho = ms[i] * (K_SIGMA * k_f(0.0) / hi**DIM)
         dx = np.empty(DIM)
@@ -163,10 +161,9 @@ def dw_dr(r, h):
     return K_SIGMA / h**(DIM + 1) * k_df(r / h)
 
 
-def softening_zeta(xs, ms, hs, rho, offsets, nbr, per, L, zeta_out):
+def softening_zeta(xs, ms, hs, rho, offsets, nbr, per, L, zeta_out, i0, i1):
     """zeta_i = -h_i/(d rho_i) sum_j m_j d phi(r_ij, h_i)/d h_i (softening grad-h)."""
-    n = ms.shape[0]
-    for i in prange(n):
+    for i in range(i0, i1):
         hi = hs[i]
         s = 0.0
         dx = np.empty(DIM)
@@ -180,33 +177,34 @@ def softening_zeta(xs, ms, hs, rho, offsets, nbr, per, L, zeta_out):
         zeta_out[i] = -hi / (DIM * rho[i]) * s
 
 
-def forces(xs, vs, ms, hs, rho, p, c, omega, zeta, G, adaptive, offsets, nbr, per, L,
-           a_out, du_out, vsig_out, nn_out):
-    """Pressure, viscous (and softening grad-h) accelerations, du/dt, signal speed.
-
-    ``adaptive``: grad-h scheme with ``omega`` (pairs within K_SUPPORT max(h_i, h_j));
-    otherwise the constant-h scheme with the pair-mean h. ``zeta`` (length N or 0)
-    adds the softening's grad-h term with gravitational constant ``G``.
+def pair_factors(p, rho, omega, zeta, hs, adaptive, A, Z, gn, ih, i0, i1):
+    """Per-particle factors of :func:`forces`, computed once rather than once per
+    pair: the pressure term A = p/(Omega rho^2), Z = zeta/Omega (0 without
+    ``zeta``), and the kernel gradient's normalisation sigma/h^(d+1) with 1/h
+    (no power or division per pair; both sides of a pair read the same numbers).
     """
-    n = ms.shape[0]
-    with_zeta = zeta.shape[0] == n
-    # per-particle factors, computed once rather than once per pair: the
-    # pressure term A = p/(Omega rho^2), Z = zeta/Omega, and the kernel
-    # gradient's normalisation sigma/h^(d+1) with 1/h (no power or division
-    # per pair; both sides of a pair read the same numbers)
-    A = np.empty(n)
-    Z = np.zeros(n)
-    gn = np.empty(n)
-    ih = np.empty(n)
-    for i in prange(n):
+    with_zeta = zeta.shape[0] == p.shape[0]
+    for i in range(i0, i1):
         A[i] = p[i] / (rho[i] * rho[i])
+        Z[i] = 0.0
         if adaptive:
             A[i] = A[i] / omega[i]
             if with_zeta:
                 Z[i] = zeta[i] / omega[i]
         gn[i] = K_SIGMA / hs[i]**(DIM + 1)
         ih[i] = 1.0 / hs[i]
-    for i in prange(n):
+
+
+def forces(xs, vs, ms, hs, rho, c, A, Z, gn, ih, G, adaptive, with_zeta, offsets, nbr, per,
+           L, a_out, du_out, vsig_out, nn_out, i0, i1):
+    """Pressure, viscous (and softening grad-h) accelerations, du/dt, signal speed.
+
+    ``adaptive``: grad-h scheme (pairs within K_SUPPORT max(h_i, h_j));
+    otherwise the constant-h scheme with the pair-mean h. ``A``, ``Z``, ``gn``,
+    ``ih``: :func:`pair_factors`. ``with_zeta`` adds the softening's grad-h
+    term with gravitational constant ``G``.
+    """
+    for i in range(i0, i1):
         hi = hs[i]
         Ai = A[i]
         Zi = Z[i]
@@ -262,7 +260,7 @@ def forces(xs, vs, ms, hs, rho, p, c, omega, zeta, G, adaptive, offsets, nbr, pe
         nn_out[i] = nn
 
 
-#: the functions the generator compiles: (name, parallel)
+#: the functions the generator compiles: (name, threaded over an index range)
 COMPILE = (("_sep", False), ("_self_sums", False), ("_sums", False), ("dw_dr", False),
            ("density_adaptive", True), ("density_constant", True), ("softening_zeta", True),
-           ("forces", True))
+           ("pair_factors", True), ("forces", True))

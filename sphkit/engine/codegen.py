@@ -252,13 +252,13 @@ def generate(kernel, viscosity=None):
     block = _component_block(kernel, viscosity)
     head, tail = _template()
     names = [n for n in _defined_functions(block)]
-    footer = ["", "", "# ---- compilation (generated) ----", "import numba as _numba",
-              "prange = _numba.prange"]
+    footer = ["", "", "# ---- compilation (generated) ----", "import numba as _numba"]
     for n in names:
         footer.append(f"{n} = _numba.njit(cache=True)({n})")
     from . import _loops
-    for n, par in _loops.COMPILE:
-        footer.append(f"{n} = _numba.njit(cache=True{', parallel=True' if par else ''})({n})")
+    # the threaded loops release the GIL: sphkit._threads runs them on a pool
+    for n, threaded in _loops.COMPILE:
+        footer.append(f"{n} = _numba.njit(cache=True{', nogil=True' if threaded else ''})({n})")
     src = head + "# <components>\n" + block + "\n# </components>" + tail + "\n".join(footer) + "\n"
     key = hashlib.sha256(src.encode()).hexdigest()[:16]
     if key in _MODULES:

@@ -40,8 +40,8 @@ import math
 
 import numpy as np
 
-# numba.prange when compiled (see _compiled); the plain-Python fallback is serial
-prange = range
+from .._threads import run
+
 
 __all__ = ["NeighbourLists", "build_lists", "morton_order", "max_displacement"]
 
@@ -50,7 +50,7 @@ def _morton_keys(x, lo, scale, bits):
     n, d = x.shape
     keys = np.empty(n, dtype=np.int64)
     top = (1 << bits) - 1
-    for i in prange(n):
+    for i in range(n):
         key = 0
         for k in range(d):
             c = int((x[i, k] - lo[k]) * scale)
@@ -67,7 +67,7 @@ def _leaf_boxes(xs, R, leaf_size, nleaf, nl2):
     lo = np.full((nn, d), np.inf)
     hi = np.full((nn, d), -np.inf)
     rmax = np.zeros(nn)
-    for leaf in prange(nleaf):
+    for leaf in range(nleaf):
         node = nl2 + leaf
         for i in range(leaf * leaf_size, min(n, (leaf + 1) * leaf_size)):
             for k in range(d):
@@ -76,7 +76,7 @@ def _leaf_boxes(xs, R, leaf_size, nleaf, nl2):
             rmax[node] = max(rmax[node], R[i])
     width = nl2 // 2
     while width >= 1:
-        for nd in prange(width, 2 * width):
+        for nd in range(width, 2 * width):
             a = 2 * nd
             b = a + 1
             for k in range(d):
@@ -137,10 +137,12 @@ def _candidates(leaf, lo, hi, rmax, nl2, per, L, open3):
     return out[:cnt]
 
 
-def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr, counts, fill):
+def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr, counts, fill,
+               leaf0, leaf1):
+    """Search of the leaves ``leaf0:leaf1`` (threaded over leaf ranges)."""
     n, d = xs.shape
     open3 = d == 3 and not (per[0] or per[1] or per[2])
-    for leaf in prange(nleaf):
+    for leaf in range(leaf0, leaf1):
         cand = _candidates(leaf, lo, hi, rmax, nl2, per, L, open3)
         for i in range(leaf * leaf_size, min(n, (leaf + 1) * leaf_size)):
             Ri = R[i]
@@ -199,7 +201,7 @@ def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
 
 def _compact(cap_offsets, nbr_cap, offsets, nbr):
     n = offsets.shape[0] - 1
-    for i in prange(n):
+    for i in range(n):
         a = cap_offsets[i]
         b = offsets[i]
         for k in range(offsets[i + 1] - b):
@@ -209,7 +211,7 @@ def _compact(cap_offsets, nbr_cap, offsets, nbr):
 def _max_displacement(x, x0, per, L):
     n, d = x.shape
     best = np.zeros(n)
-    for i in prange(n):
+    for i in range(n):
         s = 0.0
         for k in range(d):
             dx = x[i, k] - x0[i, k]
@@ -225,23 +227,22 @@ _K = None
 
 def _compiled():
     """numba versions of the loops, compiled once (cached on disk)."""
-    global _K, prange
+    global _K
     if _K is None:
         import types
 
         import numba
 
-        prange = numba.prange
-        par = numba.njit(cache=True, parallel=True)
+        thr = numba.njit(cache=True, nogil=True)
         ser = numba.njit(cache=True)
         global _gap, _candidates
         _gap = ser(_gap)
         _candidates = ser(_candidates)
-        # only the search itself is parallel: the O(N) helpers run serially,
-        # which costs milliseconds at 10^6 particles and saves seconds of
-        # compilation on a cold cache (parallel loops compile slowly)
+        # only the search itself is threaded (sphkit._threads, over leaf
+        # ranges): the O(N) helpers run serially, which costs milliseconds at
+        # 10^6 particles
         _K = types.SimpleNamespace(keys=ser(_morton_keys), boxes=ser(_leaf_boxes),
-                                   leaf_pass=par(_leaf_pass), disp=ser(_max_displacement),
+                                   leaf_pass=thr(_leaf_pass), disp=ser(_max_displacement),
                                    compact=ser(_compact))
     return _K
 
@@ -289,7 +290,8 @@ class NeighbourLists:
         return self.nbr.size
 
 
-def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None) -> NeighbourLists:
+def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None,
+                nthreads: int | None = None) -> NeighbourLists:
     """All ``j != i`` with ``r_ij < max(R_i, R_j)`` for sorted positions ``xs``.
 
     With ``guess`` (an upper estimate of each particle's count, e.g. from the
@@ -308,6 +310,8 @@ def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None) -> NeighbourList
         Periodic axes.
     L : (dim,) array
         Box lengths (ignored on open axes).
+    nthreads : int or None
+        Threads of the search (default :func:`sphkit._threads.threads`).
     """
     k = _compiled()
     n, d = xs.shape
@@ -323,7 +327,8 @@ def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None) -> NeighbourList
         cap = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(guess, out=cap[1:])
         room = np.empty(int(cap[-1]), dtype=np.int32)
-        k.leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, cap, room, counts, True)
+        run(k.leaf_pass, nleaf, xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, cap, room,
+            counts, True, nthreads=nthreads)
         if np.all(counts <= guess):
             np.cumsum(counts, out=offsets[1:])
             nbr = np.empty(int(offsets[-1]), dtype=np.int32)
@@ -331,9 +336,10 @@ def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None) -> NeighbourList
             return NeighbourLists(offsets, nbr, R, xs.copy())
         del room
     dummy = np.zeros(0, dtype=np.int32)
-    k.leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, dummy, counts,
-                False)
+    run(k.leaf_pass, nleaf, xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, dummy,
+        counts, False, nthreads=nthreads)
     np.cumsum(counts, out=offsets[1:])
     nbr = np.empty(int(offsets[-1]), dtype=np.int32)
-    k.leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr, counts, True)
+    run(k.leaf_pass, nleaf, xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
+        counts, True, nthreads=nthreads)
     return NeighbourLists(offsets, nbr, R, xs.copy())

@@ -65,10 +65,6 @@ def pair_gravity_select(r2, hi, ihi, hj, ihj):
     return 0.5 * (f1 + f2), 0.5 * (p1 + p2)
 
 
-# reassociation and FMA contraction let the j-sums vectorise; no finite-math
-# assumptions. Each target's sums are still one fixed sequence of operations,
-# so results do not depend on the thread count.
-@numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=set(FASTMATH))
 def direct_sum(xs, ms, hs):
     """Per unit G: acceleration (N, 3) and potential (N,) over all pairs j != i.
 
@@ -84,18 +80,37 @@ def direct_sum(xs, ms, hs):
     Measured on the default collision's 1200 particles (8 % of the pairs
     softened), one thread: 2.8 ns per pair for the first loop, 1.3 ns for
     the gathering and 12 ns per softened pair, against 10 ns per pair for
-    one loop that branches per pair.
+    one loop that branches per pair. Threaded over blocks of targets
+    (:func:`sphkit._threads.run`).
     """
+    from .._threads import run
     n = ms.shape[0]
     X = np.ascontiguousarray(xs[:, 0])
     Y = np.ascontiguousarray(xs[:, 1])
     Z = np.ascontiguousarray(xs[:, 2])
+    hs = np.ascontiguousarray(hs, dtype=float)
     H2 = 4.0 * hs * hs
     IH = 1.0 / hs
     acc = np.empty((n, 3))
     pot = np.empty(n)
-    block = 64                       # targets per task: the buffers are allocated once per task
-    for b in numba.prange((n + block - 1) // block):
+    run(_direct_blocks, (n + _BLOCK - 1) // _BLOCK, X, Y, Z, np.ascontiguousarray(ms, dtype=float),
+        hs, H2, IH, acc, pot)
+    return acc, pot
+
+
+#: targets per task of the direct sum: its buffers are allocated once per block
+_BLOCK = 64
+
+
+# reassociation and FMA contraction let the j-sums vectorise; no finite-math
+# assumptions. Each target's sums are still one fixed sequence of operations,
+# so results do not depend on the thread count.
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FASTMATH))
+def _direct_blocks(X, Y, Z, ms, hs, H2, IH, acc, pot, b0, b1):
+    """The targets of blocks ``b0:b1`` of :func:`direct_sum`."""
+    n = ms.shape[0]
+    block = _BLOCK
+    for b in range(b0, b1):
         buf = np.empty((6, n))       # softened partners: x, y, z, m, h, 1/h
         for i in range(b * block, min(n, (b + 1) * block)):
             xi = X[i]
@@ -149,4 +164,3 @@ def direct_sum(xs, ms, hs):
             acc[i, 1] = ay
             acc[i, 2] = az
             pot[i] = ph
-    return acc, pot

@@ -87,6 +87,7 @@ import types
 import attrs
 import numpy as np
 
+from .._threads import run
 from ..errors import ParameterError
 from . import Gravity, _positive_int
 from .direct import _check_inputs
@@ -95,11 +96,6 @@ __all__ = ["TreeGravity"]
 
 #: bits per axis of the Morton keys, i.e. the deepest tree level
 LEVELS = 21
-
-# Replaced by numba.prange when the kernels are compiled (see _kernels); the
-# functions below are also valid, serial, Python with the builtin range.
-prange = range
-
 
 # ----------------------------------------------------------------------
 # kernels (plain Python; compiled by numba in _kernels)
@@ -110,7 +106,7 @@ def _morton_keys(x, lo, side, levels):
     keys = np.empty(n, dtype=np.int64)
     scale = (1 << levels) / side
     top = (1 << levels) - 1
-    for i in prange(n):
+    for i in range(n):
         key = 0
         cx = min(max(int((x[i, 0] - lo[0]) * scale), 0), top)
         cy = min(max(int((x[i, 1] - lo[1]) * scale), 0), top)
@@ -174,15 +170,13 @@ def _build(keys, lo, side, leaf_size, levels, cap):
     return links[:nnodes].copy(), cen[:nnodes].copy()
 
 
-def _extents(xs, hs, first, last):
-    """Bounding box and largest h of each particle range ``first[k]:last[k]``.
+def _extents(xs, hs, first, last, out, k0, k1):
+    """Bounding box and largest h of each particle range ``first[k]:last[k]``, ``k0 <= k < k1``.
 
-    Returns (K, 7): lower corner, upper corner, largest h. One definition for
+    Fills ``out`` (K, 7): lower corner, upper corner, largest h. One definition for
     the tree's nodes (:func:`_moments`) and the walk's groups (:func:`_walk`).
     """
-    nk = first.shape[0]
-    out = np.empty((nk, 7))
-    for k in prange(nk):
+    for k in range(k0, k1):
         s = first[k]
         lx = np.inf
         ly = np.inf
@@ -206,10 +200,9 @@ def _extents(xs, hs, first, last):
         out[k, 4] = uy
         out[k, 5] = uz
         out[k, 6] = hm
-    return out
 
 
-def _moments(xs, ms, links, box, cen, side, theta):
+def _moments(xs, ms, links, box, cen, side, theta, node, nd0, nd1):
     """Per node: centre of mass, squared opening radius, bounding box, h_max, mass, quadrupole.
 
     Packed in one (n_nodes, 18) array so that a node's data sit in two or
@@ -218,9 +211,7 @@ def _moments(xs, ms, links, box, cen, side, theta):
     the particles' bounding box, 10 largest h, 11 mass, 12-17 quadrupole
     xx, yy, zz, xy, xz, yz of sum m (3 d_a d_b - d^2 delta_ab).
     """
-    nn = links.shape[0]
-    node = np.zeros((nn, 18))
-    for nd in prange(nn):
+    for nd in range(nd0, nd1):
         s = links[nd, 2]
         e = links[nd, 3]
         mt = 0.0
@@ -277,10 +268,10 @@ def _moments(xs, ms, links, box, cen, side, theta):
         node[nd, 15] = qxy
         node[nd, 16] = qxz
         node[nd, 17] = qyz
-    return node
 
 
-def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap):
+def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap, acc, pot,
+          t0, t1):
     """Tree walk per group of ``group_size`` consecutive (sorted) particles.
 
     ``links`` (n_nodes, 5) holds first child, number of children, first and
@@ -296,14 +287,13 @@ def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap):
     in list order.
     A list that fills up is summed and emptied, and the walk goes on.
 
-    Returns ``acc`` (N, 3) and ``pot`` (N,) per unit G, in sorted order.
+    Adds to ``acc`` (N, 3) and ``pot`` (N,) (per unit G, in sorted order) for
+    the tasks ``t0:t1`` of :data:`WALK_TASK` groups each.
     """
     n = xs.shape[0]
-    acc = np.zeros((n, 3))
-    pot = np.zeros(n)
     ng = (n + group_size - 1) // group_size
-    per = 32                          # groups per task: the lists are allocated once per task
-    for t in prange((ng + per - 1) // per):
+    per = WALK_TASK
+    for t in range(t0, t1):
         stack = np.empty(stack_size, dtype=np.int64)
         mp = np.empty((10, cap))     # multipoles: centre, mass, quadrupole
         nw = np.empty((4, cap))      # Newtonian particles: x, m
@@ -453,29 +443,33 @@ def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap):
     return acc, pot
 
 
+#: groups per task of the walk: its lists are allocated once per task
+WALK_TASK = 32
+
 _KERNELS = None
 pair_gravity_select = None   # the compiled pair force and potential, bound in _kernels()
 
 
 def _kernels():
     """Import numba and compile (or load from its cache) the tree kernels, once."""
-    global _KERNELS, prange
+    global _KERNELS
     if _KERNELS is None:
         try:
             import numba
         except ImportError as exc:  # pragma: no cover - numba is a dependency of the tree
             raise ImportError("TreeGravity needs numba (pip install numba); "
                               "DirectGravity needs nothing beyond numpy") from exc
-        prange = numba.prange  # resolved by numba when each kernel compiles
         global pair_gravity_select
         from ._compiled import FASTMATH, pair_gravity_select
-        par = numba.njit(cache=True, parallel=True)
+        # threaded loops release the GIL and run on sphkit._threads' pool
+        thr = numba.njit(cache=True, nogil=True)
         _KERNELS = types.SimpleNamespace(
-            keys=par(_morton_keys),
+            keys=numba.njit(cache=True)(_morton_keys),
             build=numba.njit(cache=True)(_build),
-            extents=par(_extents),
-            moments=par(_moments),
-            walk=numba.njit(cache=True, parallel=True, fastmath=set(FASTMATH), error_model="numpy")(_walk),
+            extents=thr(_extents),
+            moments=thr(_moments),
+            walk=numba.njit(cache=True, nogil=True, fastmath=set(FASTMATH),
+                            error_model="numpy")(_walk),
         )
     return _KERNELS
 
@@ -501,7 +495,7 @@ class TreeGravity(Gravity):
     distant nodes enter as monopole + quadrupole, accepted when
     :math:`d > \ell/\theta + \delta` and beyond every softening length (see
     :mod:`sphkit.gravity.tree`). One walk per group of ``group_size``
-    particles, parallel over groups with numba threads
+    particles, parallel over groups on sphkit's threads
     (:func:`sphkit.set_threads` sets how many); results do not depend on
     the thread count.
 
@@ -586,13 +580,20 @@ class TreeGravity(Gravity):
             if links.shape[0]:
                 break
             cap *= 4
-        node = k.moments(xs, ms, links, k.extents(xs, hs, links[:, 2], links[:, 3]), cen, side,
-                         float(self.theta))
+        nn = links.shape[0]
+        first, last = np.ascontiguousarray(links[:, 2]), np.ascontiguousarray(links[:, 3])
+        box = np.empty((nn, 7))
+        run(k.extents, nn, xs, hs, first, last, box)
+        node = np.zeros((nn, 18))
+        run(k.moments, nn, xs, ms, links, box, cen, side, float(self.theta), node)
         gs = int(self.group_size)
         g0 = np.arange(0, n, gs, dtype=np.int64)
-        gbox = k.extents(xs, hs, g0, np.minimum(g0 + gs, n))
-        acc, pot = k.walk(xs, ms, hs, links, node, gbox, gs, bool(self.quadrupole),
-                          8 * (LEVELS + 2), 2048)
+        gbox = np.empty((g0.size, 7))
+        run(k.extents, g0.size, xs, hs, g0, np.minimum(g0 + gs, n), gbox)
+        acc = np.zeros((n, 3))
+        pot = np.zeros(n)
+        run(k.walk, (g0.size + WALK_TASK - 1) // WALK_TASK, xs, ms, hs, links, node, gbox, gs,
+            bool(self.quadrupole), 8 * (LEVELS + 2), 2048, acc, pot)
         G = float(self.G)
         a = np.empty_like(acc)
         a[order] = G * acc

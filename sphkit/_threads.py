@@ -1,0 +1,115 @@
+r"""Threads of the compiled loops: nogil kernels over index ranges, on one pool.
+
+Every threaded loop of sphkit (the engine's density, h and force passes, the
+neighbour search, the direct sum, the tree walk) is a numba function compiled
+with ``nogil=True`` whose last two arguments are an index range
+``[lo, hi)``; :func:`run` splits ``[0, n)`` into chunks and calls the kernel
+on a pool of Python threads, which run it in parallel because it releases
+the GIL. Each item (a particle, a leaf, a group) writes only its own
+outputs, so the results do not depend on the number of threads or on the
+chunks.
+
+Why not numba's ``parallel=True`` (``prange``): compiling a parallel loop
+costs several times more than compiling the same loop serially, and the
+compile is paid on the first run after installing. Measured on this
+project's 2-core VM with the tree walk, cold cache: 42 s as a ``prange``
+loop against 5.5 s with ``nogil`` and this pool, at the same speed
+afterwards (1.67 against 1.56 s for 10^5 particles) and with bit-identical
+results.
+
+The thread count: :func:`set_threads` (``sphkit.set_threads``), else the
+environment variable ``SPHKIT_THREADS``, else every core this process may
+use. ``sphkit run --threads N`` sets it.
+"""
+from __future__ import annotations
+
+import os
+import threading
+
+from .errors import ParameterError
+
+__all__ = ["set_threads", "threads", "max_threads", "run"]
+
+_wanted: int | None = None
+_pool = None
+_pool_size = 0
+_lock = threading.Lock()
+
+
+def max_threads() -> int:
+    """Cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _env_threads():
+    raw = os.environ.get("SPHKIT_THREADS")
+    if raw is None or raw.strip() == "":
+        return None
+    try:
+        n = int(raw)
+    except ValueError:
+        raise ParameterError(f"SPHKIT_THREADS = {raw!r}; expected a whole number >= 1") from None
+    if n < 1:
+        raise ParameterError(f"SPHKIT_THREADS = {raw!r}; expected a whole number >= 1")
+    return n
+
+
+def set_threads(n: int | None) -> None:
+    """Number of threads of the compiled loops (``None``: every core).
+
+    Overrides ``SPHKIT_THREADS``. Results do not depend on it.
+    """
+    global _wanted
+    import numbers
+    if n is not None and (isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1):
+        raise ParameterError(f"threads = {n!r}; expected a whole number >= 1 or None")
+    if n is not None and int(n) > max_threads():
+        raise ParameterError(f"threads = {n}; this machine allows at most {max_threads()}")
+    _wanted = None if n is None else int(n)
+
+
+def threads() -> int:
+    """Threads the compiled loops will use."""
+    n = _wanted if _wanted is not None else _env_threads()
+    top = max_threads()
+    if n is None:
+        return top
+    if n > top:
+        raise ParameterError(f"threads = {n} (SPHKIT_THREADS); this machine allows at most {top}")
+    return n
+
+
+def _get_pool(n):
+    global _pool, _pool_size
+    with _lock:
+        if _pool is None or _pool_size != n:
+            from concurrent.futures import ThreadPoolExecutor
+            if _pool is not None:
+                _pool.shutdown(wait=True)
+            _pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="sphkit")
+            _pool_size = n
+        return _pool
+
+
+def run(kernel, n: int, *args, nthreads: int | None = None, chunks_per_thread: int = 4) -> None:
+    """Call ``kernel(*args, lo, hi)`` over ``[0, n)`` on ``nthreads`` threads.
+
+    ``nthreads`` defaults to :func:`threads`; with one thread (or ``n`` too
+    small to split) the kernel runs once, in the calling thread, over the
+    whole range. Otherwise ``[0, n)`` is cut into ``chunks_per_thread`` chunks
+    per thread (uneven work balances across them) and the call returns when
+    every chunk has finished; an exception in a chunk is raised here.
+    """
+    nt = threads() if nthreads is None else int(nthreads)
+    if nt <= 1 or n < 2:
+        kernel(*args, 0, n)
+        return
+    k = min(n, nt * chunks_per_thread)
+    bounds = [n * c // k for c in range(k + 1)]
+    pool = _get_pool(nt)
+    futures = [pool.submit(kernel, *args, bounds[c], bounds[c + 1]) for c in range(k)]
+    for f in futures:
+        f.result()
