@@ -11,6 +11,7 @@ solve's own tolerance).
 from __future__ import annotations
 
 import logging
+import os
 import math
 from typing import ClassVar
 
@@ -368,3 +369,26 @@ def test_changing_engine_after_a_run_takes_effect():
     sim.engine = "numpy"
     sim.refresh()
     assert sim.describe()["engine"] == {"class": "numpy", "reason": "engine='numpy'"}
+
+
+def test_thread_pool_survives_fork():
+    """A process forked after the pool started gets a pool of its own (no hang),
+    and its results equal the parent's."""
+    import multiprocessing as mp
+
+    import sphkit._threads as T
+
+    if T.max_threads() < 2 or not hasattr(os, "fork"):
+        pytest.skip("needs two cores and fork")
+    p = random_particles(3, 3000, seed=103)
+    print("seed 103")
+    _, parent = evaluate(p, "compiled")
+    assert T._pool is not None, "the pool was not used: nothing to test"
+    ctx = mp.get_context("fork")
+    with ctx.Pool(1) as pool:
+        child = pool.apply_async(_evaluate_in_child, (p,)).get(timeout=300)
+    np.testing.assert_array_equal(child, parent["a"])
+
+
+def _evaluate_in_child(p):
+    return evaluate(p, "compiled")[1]["a"]
