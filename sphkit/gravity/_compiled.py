@@ -75,12 +75,13 @@ def direct_sum(xs, ms, hs):
 
     Each target sums in two loops that the compiler vectorises: every pair
     as Newtonian with the softened ones (r < 2 max(h_i, h_j), the self-pair
-    among them) masked to zero, then the softened pairs, gathered first into
-    contiguous buffers, with the branch-free :func:`pair_gravity_select`.
-    Measured on the default collision's 1200 particles (8 % of the pairs
-    softened), one thread: 2.8 ns per pair for the first loop, 1.3 ns for
-    the gathering and 12 ns per softened pair, against 10 ns per pair for
-    one loop that branches per pair. Threaded over blocks of targets
+    among them) masked to zero and flagged, then the flagged pairs, gathered
+    first into contiguous buffers, with the branch-free
+    :func:`pair_gravity_select`. On the default collision's 1200 particles
+    (8 % of the pairs softened), one thread, measured in one process while
+    another job loaded the machine: 9.0-10.5 ms against 19.6-20.5 ms for
+    one loop that branches per pair (same results to 3e-15); gathering
+    by the flags instead of computing the distances again saved a third. Threaded over blocks of targets
     (:func:`sphkit._threads.run`).
     """
     from .._threads import run
@@ -112,6 +113,7 @@ def _direct_blocks(X, Y, Z, ms, hs, H2, IH, acc, pot, b0, b1):
     block = _BLOCK
     for b in range(b0, b1):
         buf = np.empty((6, n))       # softened partners: x, y, z, m, h, 1/h
+        near = np.empty(n, dtype=np.uint8)
         for i in range(b * block, min(n, (b + 1) * block)):
             xi = X[i]
             yi = Y[i]
@@ -127,6 +129,7 @@ def _direct_blocks(X, Y, Z, ms, hs, H2, IH, acc, pot, b0, b1):
                 dz = zi - Z[j]
                 r2 = dx * dx + dy * dy + dz * dz
                 far = r2 >= max(h2i, H2[j])
+                near[j] = 0 if far else 1
                 inv_r = 1.0 / math.sqrt(r2 if far else 1.0)
                 mi = (ms[j] if far else 0.0) * inv_r
                 c3 = mi * inv_r * inv_r
@@ -134,12 +137,10 @@ def _direct_blocks(X, Y, Z, ms, hs, H2, IH, acc, pot, b0, b1):
                 ay -= c3 * dy
                 az -= c3 * dz
                 ph -= mi
+            near[i] = 0                  # the self-pair adds nothing
             ns = 0
             for j in range(n):
-                dx = xi - X[j]
-                dy = yi - Y[j]
-                dz = zi - Z[j]
-                if dx * dx + dy * dy + dz * dz < max(h2i, H2[j]) and j != i:
+                if near[j]:
                     buf[0, ns] = X[j]
                     buf[1, ns] = Y[j]
                     buf[2, ns] = Z[j]
