@@ -112,8 +112,10 @@ def run(kernel, n: int, *args, nthreads: int | None = None, chunks_per_thread: i
     ``nthreads`` defaults to :func:`threads`; with one thread (or ``n`` too
     small to split) the kernel runs once, in the calling thread, over the
     whole range. Otherwise ``[0, n)`` is cut into ``chunks_per_thread`` chunks
-    per thread (uneven work balances across them) and the call returns when
-    every chunk has finished; an exception in a chunk is raised here.
+    per thread, which the calling thread and ``nthreads - 1`` pool threads
+    take one after the other (uneven work balances across them); the call
+    returns when every chunk has finished, and an exception in a chunk is
+    raised here.
     """
     nt = threads() if nthreads is None else int(nthreads)
     if nt <= 1 or n < 2:
@@ -121,7 +123,17 @@ def run(kernel, n: int, *args, nthreads: int | None = None, chunks_per_thread: i
         return
     k = min(n, nt * chunks_per_thread)
     bounds = [n * c // k for c in range(k + 1)]
-    pool = _get_pool(nt)
-    futures = [pool.submit(kernel, *args, bounds[c], bounds[c + 1]) for c in range(k)]
-    for f in futures:
-        f.result()
+    chunks = iter(range(k))          # shared: each thread takes the next chunk
+
+    def take():
+        for c in chunks:
+            kernel(*args, bounds[c], bounds[c + 1])
+
+    pool = _get_pool(nt - 1)
+    # the calling thread works too: nt - 1 pool threads help it
+    futures = [pool.submit(take) for _ in range(nt - 1)]
+    try:
+        take()
+    finally:
+        for f in futures:
+            f.result()
