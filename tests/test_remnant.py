@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from sphkit.analysis.remnant import largest_remnant
+from sphkit.errors import ParameterError
 from sphkit_planets.planet import place_particles, polytrope_density
 
 SEED = 20240611
@@ -98,3 +99,29 @@ def test_remnant_argument_errors():
     # hot gas: adding u unbinds particles that are bound by gravity alone
     hot = largest_remnant(x, v, m, u=np.full(50, 5.0), include_thermal=True)
     assert hot.mass < largest_remnant(x, v, m).mass
+
+
+def test_potential_from_methods_agree():
+    """The compiled direct sum gives the numpy reference's potential (sources a
+    subset, the rest weightless); the tree gives it to its potential error."""
+    from sphkit.analysis.remnant import potential_from
+
+    rng = np.random.default_rng(2718)
+    print("seed 2718")
+    n = 3000
+    x = rng.normal(size=(n, 3))
+    m = rng.uniform(0.5, 1.5, n) / n
+    h = rng.uniform(0.05, 0.3, n)
+    src = rng.random(n) < 0.4
+    ref = potential_from(x, m, h, src, G=2.0, method="numpy")
+    direct = potential_from(x, m, h, src, G=2.0, method="direct")
+    tree = potential_from(x, m, h, src, G=2.0, method="tree")
+    auto = potential_from(x, m, h, np.flatnonzero(src), G=2.0)
+    err_d = np.max(np.abs(direct - ref) / np.abs(ref))
+    err_t = np.max(np.abs(tree - ref) / np.abs(ref))
+    print(f"direct {err_d:.1e}, tree {err_t:.1e} (relative, worst particle)")
+    assert err_d < 1e-12
+    assert 0 < err_t < 1e-3
+    np.testing.assert_array_equal(auto, direct)   # n < TREE_ABOVE: the direct sum
+    with pytest.raises(ParameterError, match="method"):
+        potential_from(x, m, h, src, method="fmm")

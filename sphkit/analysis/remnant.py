@@ -127,12 +127,50 @@ def _pair_potential(r, hi, hj):
     return 0.5 * (softened_potential(r, hi) + softened_potential(r, hj))
 
 
-def potential_from(x, m, h, sources, G: float = 1.0, chunk_elements: int = 2**20):
+#: ``potential_from(method="auto")`` sums directly (compiled, exact) below this
+#: many particles and walks the tree above: the direct sum costs ~1 s per call
+#: at 2 x 10^4 particles and grows as N^2 (at 2 x 10^5 one call would take
+#: minutes, and the remnant search calls it once per iteration)
+TREE_ABOVE = 20_000
+
+
+def potential_from(x, m, h, sources, G: float = 1.0, chunk_elements: int = 2**20,
+                   method: str = "auto"):
     """Potential per unit mass at every particle due to the ``sources`` subset.
 
     ``sources`` is a boolean mask or an index array; a particle's own mass is
     never counted. ``h = None`` gives the unsoftened ``-G m / r``.
+
+    ``method``: ``"numpy"`` the chunked array sum (the reference, O(N
+    N_sources)); ``"direct"`` :class:`sphkit.gravity.DirectGravity` on the
+    masses of the sources (the others weightless), the same sum compiled;
+    ``"tree"`` :class:`sphkit.gravity.tree.TreeGravity` (theta 0.5) on the
+    same masses, O(N log N) with the tree's potential error (about 1e-4);
+    ``"auto"`` (default) the direct sum below :data:`TREE_ABOVE` particles,
+    else the tree. Without ``h`` the numpy sum always runs.
     """
+    if method not in ("auto", "numpy", "direct", "tree"):
+        raise ParameterError(f"potential_from: method = {method!r}; expected 'auto', "
+                             "'numpy', 'direct' or 'tree'")
+    if h is not None and method != "numpy":
+        x = np.asarray(x, dtype=float)
+        m = np.asarray(m, dtype=float)
+        n = x.shape[0]
+        weights = np.zeros(n)
+        src = np.flatnonzero(sources) if np.asarray(sources).dtype == bool else \
+            np.asarray(sources)
+        weights[src] = m[src]
+        if n < 2 or src.size == 0:
+            return np.zeros(n)
+        if method == "auto":
+            method = "direct" if n < TREE_ABOVE else "tree"
+        if method == "direct":
+            from ..gravity import DirectGravity
+            solver = DirectGravity(G=G)
+        else:
+            from ..gravity.tree import TreeGravity
+            solver = TreeGravity(G=G, theta=0.5)
+        return solver.accelerations(x, weights, np.asarray(h, dtype=float))[1]
     x = np.asarray(x, dtype=float)
     m = np.asarray(m, dtype=float)
     n = x.shape[0]
