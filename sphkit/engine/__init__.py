@@ -207,16 +207,6 @@ class CompiledEngine:
 
     def density(self, x, m, h):
         """Density and h: ``DensityResult`` with ``pairs=None`` (original order)."""
-        return self._density(x, m, h)
-
-    def forces(self, v, p, c, G=None):
-        """``(a, dudt, vsig, n_pairs)`` in original order, after :meth:`density`.
-
-        ``G`` (not None) adds the softening's grad-h term of self-gravity.
-        """
-        return self._forces(v, p, c, G)
-
-    def _density(self, x, m, h):
         from ..smoothing import DensityResult
 
         mod = self.mod
@@ -282,7 +272,11 @@ class CompiledEngine:
         return DensityResult(un(rho), un(hs), None if omega is None else un(omega), None,
                              failed)
 
-    def _forces(self, v, p, c, G):
+    def forces(self, v, p, c, G=None):
+        """``(a, dudt, vsig, n_pairs)`` in original order, after :meth:`density`.
+
+        ``G`` (not None) adds the softening's grad-h term of self-gravity.
+        """
         mod = self.mod
         s = self._s
         o = self.order
