@@ -40,7 +40,7 @@ the leapfrog reuses the last step's forces, so each step is one right-hand
 side (the script checks the count), as in PySPH's PEC step. The step
 includes sphkit's per-step guards (finite state, u >= 0, the timestep
 advice recorded for a fixed dt). Threads: ``sphkit.engine.set_threads(1)``
-or ``set_threads(None)`` (every core numba allows) or k.
+or ``set_threads(None)`` (every core of the process) or k.
 
 Columns: s/step is the mean wall time of steps 2..S for both codes (all
 steps when S = 1); particle-steps/s = N / (s/step); the ratio is sphkit's
