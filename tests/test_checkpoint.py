@@ -109,7 +109,9 @@ def test_cli_resume_after_kill_matches_uninterrupted(tmp_path, sig, scene):
 
     out = tmp_path / "run"
     p = _cli(*args, "--out", str(out))
-    if not _wait_for_checkpoint(out / "checkpoint.npz", 4, p):
+    if not _wait_for_checkpoint(out / "checkpoint.npz", 4, p) or p.poll() is not None:
+        # on a loaded machine the test can be descheduled long enough for the
+        # run (a few seconds) to finish between the checkpoint and the signal
         p.kill()
         pytest.skip("the run finished before it could be stopped")
     os.kill(p.pid, sig)
