@@ -70,9 +70,17 @@ def test_resume_bit_identical(tmp_path, name, overrides):
     assert resumed.status == full.status == "ok"
 
 
+def _default_sigint():
+    # a test run started in the background of a non-interactive shell (`bash
+    # .ci/run &`) inherits SIGINT ignored, and so would the child: Python then
+    # installs no KeyboardInterrupt handler and the interrupt test cannot work
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cli(*args, **kw):
     return subprocess.Popen([sys.executable, "-m", "sphkit.cli", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint, **kw)
 
 
 def _wait_for_checkpoint(path, done, proc, timeout=120):
@@ -110,8 +118,6 @@ def test_cli_resume_after_kill_matches_uninterrupted(tmp_path, sig, scene):
     out = tmp_path / "run"
     p = _cli(*args, "--out", str(out))
     if not _wait_for_checkpoint(out / "checkpoint.npz", 4, p) or p.poll() is not None:
-        # on a loaded machine the test can be descheduled long enough for the
-        # run (a few seconds) to finish between the checkpoint and the signal
         p.kill()
         pytest.skip("the run finished before it could be stopped")
     os.kill(p.pid, sig)
