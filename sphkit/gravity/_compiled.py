@@ -15,7 +15,7 @@ import numpy as np
 
 from . import softening as _soft
 
-__all__ = ["pair_softening", "pair_gravity_select", "direct_sum", "FASTMATH"]
+__all__ = ["pair_softening", "pair_gravity_select", "candidate_sum", "direct_sum", "FASTMATH"]
 
 #: the fast-math flags of the gravity loops: reassociation and FMA contraction
 #: (so that sums over pairs vectorise), no finite-math assumptions
@@ -73,11 +73,11 @@ def direct_sum(xs, ms, hs):
     either side: momentum and angular momentum are conserved to round-off.
     Results do not depend on the thread count.
 
-    Each target sums in two loops that the compiler vectorises: every pair
-    as Newtonian with the softened ones (r < 2 max(h_i, h_j), the self-pair
-    among them) masked to zero and flagged, then the flagged pairs, gathered
-    first into contiguous buffers, with the branch-free
-    :func:`pair_gravity_select`. On the default collision's 1200 particles
+    Each target sums over every particle with :func:`candidate_sum` (the
+    tree's softened candidates use the same): every pair as Newtonian with
+    the softened ones (r < 2 max(h_i, h_j), the self-pair among them) masked
+    to zero and flagged, then the flagged pairs, gathered first into
+    contiguous buffers, with the branch-free :func:`pair_gravity_select`. On the default collision's 1200 particles
     (8 % of the pairs softened), one thread, measured in one process while
     another job loaded the machine: 9.0-10.5 ms against 19.6-20.5 ms for
     one loop that branches per pair (same results to 3e-15); gathering
@@ -86,16 +86,16 @@ def direct_sum(xs, ms, hs):
     """
     from .._threads import run
     n = ms.shape[0]
-    X = np.ascontiguousarray(xs[:, 0])
-    Y = np.ascontiguousarray(xs[:, 1])
-    Z = np.ascontiguousarray(xs[:, 2])
-    hs = np.ascontiguousarray(hs, dtype=float)
-    H2 = 4.0 * hs * hs
-    IH = 1.0 / hs
+    hs = np.asarray(hs, dtype=float)
+    S = np.empty((7, n))            # x, y, z, m, h, 1/h, (2h)^2: candidate_sum's rows
+    S[0:3] = xs.T
+    S[3] = ms
+    S[4] = hs
+    S[5] = 1.0 / hs
+    S[6] = 4.0 * hs * hs
     acc = np.empty((n, 3))
     pot = np.empty(n)
-    run(_direct_blocks, (n + _BLOCK - 1) // _BLOCK, X, Y, Z, np.ascontiguousarray(ms, dtype=float),
-        hs, H2, IH, acc, pot)
+    run(_direct_blocks, (n + _BLOCK - 1) // _BLOCK, S, np.arange(n), acc, pot)
     return acc, pot
 
 
@@ -103,64 +103,71 @@ def direct_sum(xs, ms, hs):
 _BLOCK = 64
 
 
+@_inline
+def candidate_sum(xi, yi, zi, hi, ihi, i, S, ids, ns, near, buf):
+    """``(a_x, a_y, a_z, phi)`` per unit G at target ``i`` from ``ns`` candidates.
+
+    ``S`` (7, >= ns) holds the candidates' x, y, z, m, h, 1/h and (2h)^2 in
+    rows, ``ids`` their particle indices (the target's own entry adds
+    nothing); ``near`` (uint8) and ``buf`` (6, >= ns) are work space. Two
+    loops that the compiler vectorises: every candidate as Newtonian, those
+    within 2 max(h_i, h_j) masked to zero and flagged; then the flagged ones,
+    gathered into ``buf``, with the branch-free :func:`pair_gravity_select`.
+    The one evaluation of the direct sum's pairs and of the tree's softened
+    candidates.
+    """
+    h2i = 4.0 * hi * hi
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    ph = 0.0
+    for k in range(ns):
+        dx = xi - S[0, k]
+        dy = yi - S[1, k]
+        dz = zi - S[2, k]
+        r2 = dx * dx + dy * dy + dz * dz
+        far = r2 >= max(h2i, S[6, k])
+        near[k] = 0 if far else 1
+        inv_r = 1.0 / math.sqrt(r2 if far else 1.0)
+        mi = (S[3, k] if far else 0.0) * inv_r
+        c3 = mi * inv_r * inv_r
+        ax -= c3 * dx
+        ay -= c3 * dy
+        az -= c3 * dz
+        ph -= mi
+    nc = 0
+    for k in range(ns):
+        if near[k] and ids[k] != i:
+            for q in range(6):
+                buf[q, nc] = S[q, k]
+            nc += 1
+    for k in range(nc):
+        dx = xi - buf[0, k]
+        dy = yi - buf[1, k]
+        dz = zi - buf[2, k]
+        fr, phi = pair_gravity_select(dx * dx + dy * dy + dz * dz, hi, ihi, buf[4, k], buf[5, k])
+        fm = buf[3, k] * fr
+        ax -= fm * dx
+        ay -= fm * dy
+        az -= fm * dz
+        ph += buf[3, k] * phi
+    return ax, ay, az, ph
+
+
 # reassociation and FMA contraction let the j-sums vectorise; no finite-math
 # assumptions. Each target's sums are still one fixed sequence of operations,
 # so results do not depend on the thread count.
 @numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FASTMATH))
-def _direct_blocks(X, Y, Z, ms, hs, H2, IH, acc, pot, b0, b1):
-    """The targets of blocks ``b0:b1`` of :func:`direct_sum`."""
-    n = ms.shape[0]
+def _direct_blocks(S, ids, acc, pot, b0, b1):
+    """The targets of blocks ``b0:b1`` of :func:`direct_sum`: every particle a candidate."""
+    n = S.shape[1]
     block = _BLOCK
     for b in range(b0, b1):
-        buf = np.empty((6, n))       # softened partners: x, y, z, m, h, 1/h
+        buf = np.empty((6, n))       # softened partners of one target
         near = np.empty(n, dtype=np.uint8)
         for i in range(b * block, min(n, (b + 1) * block)):
-            xi = X[i]
-            yi = Y[i]
-            zi = Z[i]
-            h2i = H2[i]
-            ax = 0.0
-            ay = 0.0
-            az = 0.0
-            ph = 0.0
-            for j in range(n):
-                dx = xi - X[j]
-                dy = yi - Y[j]
-                dz = zi - Z[j]
-                r2 = dx * dx + dy * dy + dz * dz
-                far = r2 >= max(h2i, H2[j])
-                near[j] = 0 if far else 1
-                inv_r = 1.0 / math.sqrt(r2 if far else 1.0)
-                mi = (ms[j] if far else 0.0) * inv_r
-                c3 = mi * inv_r * inv_r
-                ax -= c3 * dx
-                ay -= c3 * dy
-                az -= c3 * dz
-                ph -= mi
-            near[i] = 0                  # the self-pair adds nothing
-            ns = 0
-            for j in range(n):
-                if near[j]:
-                    buf[0, ns] = X[j]
-                    buf[1, ns] = Y[j]
-                    buf[2, ns] = Z[j]
-                    buf[3, ns] = ms[j]
-                    buf[4, ns] = hs[j]
-                    buf[5, ns] = IH[j]
-                    ns += 1
-            hi = hs[i]
-            ihi = IH[i]
-            for k in range(ns):
-                dx = xi - buf[0, k]
-                dy = yi - buf[1, k]
-                dz = zi - buf[2, k]
-                fr, phi = pair_gravity_select(dx * dx + dy * dy + dz * dz, hi, ihi,
-                                              buf[4, k], buf[5, k])
-                fm = buf[3, k] * fr
-                ax -= fm * dx
-                ay -= fm * dy
-                az -= fm * dz
-                ph += buf[3, k] * phi
+            ax, ay, az, ph = candidate_sum(S[0, i], S[1, i], S[2, i], S[4, i], S[5, i], i, S,
+                                           ids, n, near, buf)
             acc[i, 0] = ax
             acc[i, 1] = ay
             acc[i, 2] = az

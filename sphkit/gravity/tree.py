@@ -427,39 +427,13 @@ def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap, 
                             az -= c3 * dz
                             ph -= mi
                         # softened candidates: Newtonian where they lie beyond
-                        # 2 max(h_i, h_j) (vectorised, the rest masked and
-                        # flagged), then the flagged ones gathered and softened
-                        h2i = 4.0 * hi * hi
-                        for k in range(ns):
-                            dx = xi - sf[0, k]
-                            dy = yi - sf[1, k]
-                            dz = zi - sf[2, k]
-                            r2 = dx * dx + dy * dy + dz * dz
-                            far = r2 >= max(h2i, sf[6, k])
-                            near[k] = 0 if far else 1
-                            inv_r = 1.0 / math.sqrt(r2 if far else 1.0)
-                            mi = (sf[3, k] if far else 0.0) * inv_r
-                            c3 = mi * inv_r * inv_r
-                            ax -= c3 * dx
-                            ay -= c3 * dy
-                            az -= c3 * dz
-                            ph -= mi
-                        nc = 0
-                        for k in range(ns):
-                            if near[k] and sj[k] != i:   # the self-pair adds nothing
-                                for q in range(6):
-                                    sc[q, nc] = sf[q, k]
-                                nc += 1
-                        for k in range(nc):
-                            dx = xi - sc[0, k]
-                            dy = yi - sc[1, k]
-                            dz = zi - sc[2, k]
-                            fr, phi = pair_gravity_select(dx * dx + dy * dy + dz * dz, hi, ihi,
-                                                          sc[4, k], sc[5, k])
-                            ax -= fr * sc[3, k] * dx
-                            ay -= fr * sc[3, k] * dy
-                            az -= fr * sc[3, k] * dz
-                            ph += phi * sc[3, k]
+                        # 2 max(h_i, h_j) of this particle, the rest softened
+                        cx_, cy_, cz_, cp_ = candidate_sum(xi, yi, zi, hi, ihi, i, sf, sj, ns,
+                                                           near, sc)
+                        ax += cx_
+                        ay += cy_
+                        az += cz_
+                        ph += cp_
                         acc[i, 0] += ax
                         acc[i, 1] += ay
                         acc[i, 2] += az
@@ -476,7 +450,7 @@ def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap, 
 WALK_TASK = 32
 
 _KERNELS = None
-pair_gravity_select = None   # the compiled pair force and potential, bound in _kernels()
+candidate_sum = None   # the compiled softened-candidate sum, bound in _kernels()
 
 
 def _kernels():
@@ -488,8 +462,8 @@ def _kernels():
         except ImportError as exc:  # pragma: no cover - numba is a dependency of the tree
             raise ImportError("TreeGravity needs numba (pip install numba); "
                               "DirectGravity needs nothing beyond numpy") from exc
-        global pair_gravity_select
-        from ._compiled import FASTMATH, pair_gravity_select
+        global candidate_sum
+        from ._compiled import FASTMATH, candidate_sum
         # threaded loops release the GIL and run on sphkit._threads' pool
         thr = numba.njit(cache=True, nogil=True)
         _KERNELS = types.SimpleNamespace(
