@@ -198,6 +198,43 @@ def test_lists_are_reused_within_the_skin_and_rebuilt_beyond_it():
     assert eng.rebuilds > r0
 
 
+@pytest.mark.parametrize("dim,periodic", [(3, False), (3, True), (2, False), (1, True)])
+def test_neighbour_lists_equal_brute_force(dim, periodic):
+    """Every j != i with r_ij < max(R_i, R_j), in increasing j, for radii that
+    span 30x (the open 3D search runs its own loop; the others the general
+    one); and the same lists from a search sized by a guess too small, too
+    large, or exact."""
+    from sphkit.engine.neighbours import build_lists, morton_order
+
+    seed = 61 + dim
+    print(f"seed {seed}")
+    rng = np.random.default_rng(seed)
+    n = 700
+    x = rng.random((n, dim)) ** 2            # denser towards the origin
+    R = 0.3 * np.exp(rng.uniform(0.0, np.log(30.0), n)) * (1.0 / n) ** (1.0 / dim)
+    per = np.full(dim, periodic)
+    L = np.ones(dim)
+    if periodic:
+        R = np.minimum(R, 0.45)
+    o = morton_order(x)
+    xs, Rs = np.ascontiguousarray(x[o]), R[o]
+    d = xs[:, None, :] - xs[None, :, :]
+    if periodic:
+        d -= np.round(d)
+    r2 = (d ** 2).sum(-1)
+    near = r2 < np.maximum(Rs[:, None], Rs[None, :]) ** 2
+    np.fill_diagonal(near, False)
+    want = [np.flatnonzero(row) for row in near]
+    counts = np.array([w.size for w in want])
+    print(f"neighbours per particle {counts.min()} to {counts.max()}")
+    assert counts.max() > 4 * counts.min()            # the radii really vary
+    for guess in (None, np.maximum(counts - 2, 0), counts + 3, counts):
+        lists = build_lists(xs, Rs, per, L, leaf_size=16, guess=guess)
+        assert np.array_equal(np.diff(lists.offsets), counts)
+        for i in range(n):
+            assert np.array_equal(lists.nbr[lists.offsets[i]:lists.offsets[i + 1]], want[i])
+
+
 def test_h_outgrowing_its_list_is_re_searched():
     """Start with h at a third of the solution: the solve overflows the lists,
     which are widened and searched again; the answer still equals the reference."""
