@@ -119,24 +119,34 @@ class Approach(Constraint):
     name: ClassVar[str] = "approach"
     bodies: np.ndarray = attrs.field(converter=lambda b: np.asarray(b, dtype=np.int64))
     C: float = attrs.field(default=0.3, validator=_courant)
+    _inv: np.ndarray = attrs.field(init=False, repr=False)
+    _nb: int = attrs.field(init=False, repr=False)
+
+    def __attrs_post_init__(self):
+        # the bodies never change: label each particle by its body's index once
+        labels, inv = np.unique(self.bodies, return_inverse=True)
+        object.__setattr__(self, "_inv", inv.reshape(-1))
+        object.__setattr__(self, "_nb", labels.size)
 
     def per_particle(self, state):
         x, v, m, h = state.x, state.v, state.m, state.h
         out = np.full(h.shape, np.inf)
         if x is None or v is None or m is None:
             return out
-        labels = np.unique(self.bodies)
-        com, vel, rad = [], [], []
-        for b in labels:
-            sel = self.bodies == b
-            w = m[sel] / m[sel].sum()
-            c = w @ x[sel]
-            com.append(c)
-            vel.append(w @ v[sel])
-            rad.append(float(np.sqrt(((x[sel] - c) ** 2).sum(axis=1).max())))
+        inv, nb = self._inv, self._nb
+        mass = np.bincount(inv, weights=m, minlength=nb)
+        com = np.stack([np.bincount(inv, weights=m * x[:, k], minlength=nb)
+                        for k in range(x.shape[1])], axis=1) / mass[:, None]
+        vel = np.stack([np.bincount(inv, weights=m * v[:, k], minlength=nb)
+                        for k in range(v.shape[1])], axis=1) / mass[:, None]
+        d2 = ((x - com[inv]) ** 2).sum(axis=1)
+        rad2 = np.zeros(nb)
+        np.maximum.at(rad2, inv, d2)
+        rad = np.sqrt(rad2)
         hmin = float(h.min())
-        for ia in range(len(labels)):
-            for ib in range(ia + 1, len(labels)):
+        dt_body = np.full(nb, np.inf)
+        for ia in range(nb):
+            for ib in range(ia + 1, nb):
                 d = com[ib] - com[ia]
                 dist = float(np.sqrt(d @ d))
                 if dist == 0.0:
@@ -145,9 +155,9 @@ class Approach(Constraint):
                 if closing <= 0.0:
                     continue
                 dt = self.C * max(dist - rad[ia] - rad[ib], hmin) / closing
-                sel = (self.bodies == labels[ia]) | (self.bodies == labels[ib])
-                out[sel] = np.minimum(out[sel], dt)
-        return out
+                dt_body[ia] = min(dt_body[ia], dt)
+                dt_body[ib] = min(dt_body[ib], dt)
+        return dt_body[inv]
 
 
 def _default_constraints():

@@ -296,11 +296,13 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
 
 
 def _compact(cap_offsets, nbr_cap, offsets, nbr):
+    """Copy each particle's entries from the search's room to the final list
+    (unsigned indices: the copy vectorises)."""
     n = offsets.shape[0] - 1
     for i in range(n):
-        a = cap_offsets[i]
-        b = offsets[i]
-        for k in range(offsets[i + 1] - b):
+        a = np.uint64(cap_offsets[i])
+        b = np.uint64(offsets[i])
+        for k in range(np.uint64(offsets[i + 1] - offsets[i])):
             nbr[b + k] = nbr_cap[a + k]
 
 
