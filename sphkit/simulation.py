@@ -268,7 +268,11 @@ class Simulation:
         if eng is None:
             dens = self.smoothing.density(self.kernel, x, p.m, p.h, self.box)
         else:
-            dens = eng.density(x, p.m, p.h)
+            # the softening's grad-h term, when the force loop will want it,
+            # comes out of the density pass (see CompiledEngine.density)
+            grav = self.gravity
+            dens = eng.density(x, p.m, p.h, zeta=grav is not None and self.gravity_gradh
+                               and _default_gradh(grav))
         rho, h = dens.rho, dens.h
         try:
             self.eos.validate(rho, u)

@@ -103,7 +103,8 @@ def test_gravity_gradh_fused_in_the_force_loop_agrees():
                   u=np.full(n, 0.05), h=np.full(n, 0.08))
     g = DirectGravity(engine="numpy")
     _, ref = evaluate(p, "numpy", gravity=g)
-    _, got = evaluate(p, "compiled", gravity=g)
+    sim, got = evaluate(p, "compiled", gravity=g)
+    assert sim._engine._s["zeta"] is not None     # computed in the density pass
     _, off = evaluate(p, "compiled", gravity=None)
     assert_same(ref, got)
     # the check can fail: the grad-h and gravity terms are really there
@@ -277,6 +278,53 @@ class WendlandC6(Kernel):
         if self.dim == 1:
             return 0.5 * (-6 * s * (1 - s)**6 * (3 + 18 * s + 35 * s**2))
         return 0.5 * (-22 * s * (1 - s)**7 * (1 + 7 * s + 16 * s**2))
+
+
+@attrs.define(frozen=True)
+class NarrowWendlandC6(Kernel):
+    """WendlandC6 squeezed to support 1 (f(2q)): narrower than the softening's 2h."""
+
+    name: ClassVar[str] = ""
+    support: ClassVar[float] = 1.0
+
+    def sigma(self):
+        return 8.0 * 1365 / (512 * math.pi)
+
+    def f(self, q):
+        s = np.clip(np.asarray(q, dtype=float), 0.0, 1.0)
+        return (1 - s)**8 * (1 + 8 * s + 25 * s**2 + 32 * s**3)
+
+    def df(self, q):
+        s = np.clip(np.asarray(q, dtype=float), 0.0, 1.0)
+        return -22 * s * (1 - s)**7 * (1 + 7 * s + 16 * s**2)
+
+
+def test_gravity_gradh_with_a_kernel_narrower_than_the_softening():
+    """Support 1 < 2: the softening's grad-h term cannot come from the density pass
+    (its 2h reaches beyond the lists), so the engine's separate pass computes it;
+    compiled = numpy."""
+    from sphkit.gravity import DirectGravity
+
+    rng = np.random.default_rng(12)
+    print("seed 12")
+    n = 800
+    p = Particles(x=rng.normal(size=(n, 3)) * 0.3, v=0.1 * rng.normal(size=(n, 3)),
+                  m=np.full(n, 1.0 / n), u=np.full(n, 0.05), h=np.full(n, 0.08))
+    out = {}
+    for engine in ("numpy", "compiled"):
+        # W(r, h) of this kernel is the full-width one at h/2: eta doubles to keep ~57 neighbours
+        sim = Simulation(particles=p.copy(), kernel=NarrowWendlandC6(3), eos=IdealGas(1.4),
+                         viscosity=MonaghanViscosity(), gravity=DirectGravity(engine="numpy"),
+                         smoothing=AdaptiveH(eta=2.4, tol=1e-10), engine=engine)
+        a, du = sim.derivatives(sim.particles.x, sim.particles.v, sim.particles.u, 0.0)
+        d = sim.last
+        assert d.failed.size == 0
+        out[engine] = {"a": a.copy(), "dudt": du.copy(), "rho": d.rho.copy(), "h": d.h.copy(),
+                       "vsig": d.vsig.copy(), "n_pairs": d.n_pairs}
+    assert sim.describe()["engine"]["class"] == "compiled"
+    assert sim._engine._s["zeta"] is None         # not from the density pass
+    assert out["numpy"]["n_pairs"] > 2 * n
+    assert_same(out["numpy"], out["compiled"])
 
 
 @pytest.mark.parametrize("dim", [1, 3])

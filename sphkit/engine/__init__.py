@@ -8,7 +8,8 @@ numpy reference path (:mod:`sphkit.neighbours`, :mod:`sphkit.hydro`,
   int32 from a Morton-ordered leaf tree, reused across steps while every
   particle stays within its list's skin;
 - **density and h** in one pass per particle (the Newton-Raphson solve of
-  :class:`~sphkit.smoothing.AdaptiveH`, or the constant-h sum);
+  :class:`~sphkit.smoothing.AdaptiveH`, or the constant-h sum), which with
+  self-gravity also sums the softening's grad-h factor zeta at the solved h;
 - **forces**: pressure and viscous accelerations, du/dt, the signal speed
   and, with self-gravity and an adaptive h, the softening's grad-h term, in
   one pass per particle;
@@ -205,8 +206,13 @@ class CompiledEngine:
             return 1
         return self.n_threads
 
-    def density(self, x, m, h):
-        """Density and h: ``DensityResult`` with ``pairs=None`` (original order)."""
+    def density(self, x, m, h, zeta=False):
+        """Density and h: ``DensityResult`` with ``pairs=None`` (original order).
+
+        ``zeta``: the next :meth:`forces` call will add the softening's grad-h
+        term; with an adaptive h and a kernel whose support covers the
+        softening's (K_SUPPORT >= 2) it is computed here, in the density pass.
+        """
         from ..smoothing import DensityResult
 
         mod = self.mod
@@ -215,7 +221,10 @@ class CompiledEngine:
         n = ms.size
         s = self.smoothing
         sup = float(self.kernel.support)
+        zeta_s = None
         if self.adaptive:
+            fuse = bool(zeta) and float(self.kernel.support) >= 2.0
+            zeta_s = np.empty(n if fuse else 0)
             h0 = np.clip(hs, s.h_min, s.h_max)
             h_out = np.empty(n)
             rho = np.empty(n)
@@ -227,7 +236,8 @@ class CompiledEngine:
                 L = self.lists
                 run(mod.density_adaptive, n, xs, ms, h0, L.offsets, L.nbr, L.R, disp, self.per,
                     self.L, float(s.eta), float(s.tol), int(s.max_iter), float(s.h_min),
-                    float(s.h_max), h_out, rho, drho, active, overflow, nthreads=self._nthreads())
+                    float(s.h_max), h_out, rho, drho, active, overflow, fuse, zeta_s,
+                    nthreads=self._nthreads())
                 if not overflow.any():
                     break
                 # some h outgrew its list: widen those radii and solve again from there
@@ -249,10 +259,13 @@ class CompiledEngine:
                 h1, r1, d1 = np.empty(n), np.empty(n), np.empty(n)
                 a1 = np.zeros(n, dtype=np.bool_)
                 o1 = np.zeros(n, dtype=np.bool_)
+                z1 = np.empty_like(zeta_s)
                 run(mod.density_adaptive, n, xs, ms, h_out, L.offsets, L.nbr, L.R, 0.0,
                     self.per, self.L, float(s.eta), float(s.tol), 0, float(s.h_min),
-                    float(s.h_max), h1, r1, d1, a1, o1, nthreads=self._nthreads())
+                    float(s.h_max), h1, r1, d1, a1, o1, fuse, z1, nthreads=self._nthreads())
                 rho[out], drho[out], active[out] = r1[out], d1[out], True
+                if fuse:
+                    zeta_s[out] = z1[out]
                 widened = False
             if widened:
                 # radii widened along the way (from a poor guess of h): fit the
@@ -266,7 +279,8 @@ class CompiledEngine:
                 self.per, self.L, rho, nthreads=self._nthreads())
             omega = None
             failed_s = np.zeros(0, dtype=np.int64)
-        self._s = {"xs": xs, "ms": ms, "hs": hs, "rho": rho, "omega": omega}
+        self._s = {"xs": xs, "ms": ms, "hs": hs, "rho": rho, "omega": omega,
+                   "zeta": zeta_s if zeta_s is not None and zeta_s.size == n else None}
         un = self._unsort
         failed = np.sort(self.order[failed_s]) if failed_s.size else failed_s
         return DensityResult(un(rho), un(hs), None if omega is None else un(omega), None,
@@ -287,7 +301,9 @@ class CompiledEngine:
         L = self.lists
         nt = self._nthreads()
         omega = s["omega"] if s["omega"] is not None else np.ones(0)
-        if G is not None and s["omega"] is not None:
+        if G is not None and s["omega"] is not None and s["zeta"] is not None:
+            zeta = s["zeta"]            # computed in the density pass
+        elif G is not None and s["omega"] is not None:
             zeta = np.empty(n)
             run(mod.softening_zeta, n, s["xs"], s["ms"], s["hs"], s["rho"], L.offsets, L.nbr,
                 self.per, self.L, zeta, nthreads=nt)

@@ -92,11 +92,16 @@ def _sums(xs, ms, offsets, nbr, per, L, i, hh):
 
 
 def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_iter,
-                     h_min, h_max, h_out, rho_out, drho_out, active_out, overflow_out, i0, i1):
+                     h_min, h_max, h_out, rho_out, drho_out, active_out, overflow_out,
+                     with_zeta, zeta_out, i0, i1):
     """Per-particle h-rho Newton-Raphson solve (AdaptiveH), fused with the sums.
 
     A particle whose h would outgrow the list's validity
     (K_SUPPORT h + 2 disp > R_i) stops with ``overflow_out[i] = True``.
+    ``with_zeta``: also the softening's grad-h term of :func:`softening_zeta`
+    at the solved h, over the same list while it is in cache (for kernels
+    with K_SUPPORT >= 2, whose support covers the softening's 2h; the
+    results are those of :func:`softening_zeta`, bit for bit).
     """
     for i in range(i0, i1):
         hh = min(max(h0[i], h_min), h_max)
@@ -140,6 +145,8 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
         drho_out[i] = drho
         active_out[i] = active
         overflow_out[i] = overflow
+        if with_zeta:
+            zeta_out[i] = _zeta(xs, ms, offsets, nbr, per, L, i, hh, rho)
 
 
 def density_constant(xs, ms, hs, offsets, nbr, per, L, rho_out, i0, i1):
@@ -159,6 +166,21 @@ def density_constant(xs, ms, hs, offsets, nbr, per, L, rho_out, i0, i1):
 
 def dw_dr(r, h):
     return K_SIGMA / h**(DIM + 1) * k_df(r / h)
+
+
+def _zeta(xs, ms, offsets, nbr, per, L, i, hi, rho_i):
+    """zeta_i of :func:`softening_zeta` at h_i = ``hi`` for K_SUPPORT >= 2 (every
+    pair within the softening's 2 h_i is then within K_SUPPORT max(h_i, h_j))."""
+    s = 0.0
+    dx = np.empty(DIM)
+    for kk in range(offsets[i], offsets[i + 1]):
+        j = nbr[kk]
+        r2 = _sep(xs, i, j, per, L, dx)
+        if r2 < (2.0 * hi) ** 2:
+            r = math.sqrt(r2)
+            fr, phi = pair_softening(r, hi)
+            s += ms[j] * (-(phi + r2 * fr) / hi)
+    return -hi / (DIM * rho_i) * s
 
 
 def softening_zeta(xs, ms, hs, rho, offsets, nbr, per, L, zeta_out, i0, i1):
@@ -262,5 +284,6 @@ def forces(xs, vs, ms, hs, rho, c, A, Z, gn, ih, G, adaptive, with_zeta, offsets
 
 #: the functions the generator compiles: (name, threaded over an index range)
 COMPILE = (("_sep", False), ("_self_sums", False), ("_sums", False), ("dw_dr", False),
+           ("_zeta", False),
            ("density_adaptive", True), ("density_constant", True), ("softening_zeta", True),
            ("pair_factors", True), ("forces", True))
