@@ -125,7 +125,10 @@ def _candidates(leaf, lo, hi, rmax, nl2, per, L, open3):
             if cnt == cap:
                 cap *= 2
                 new = np.empty(cap, dtype=np.int64)
-                new[:cnt] = out[:cnt]
+                # an element loop, not a slice assignment: numba compiles the
+                # slice copy in ~6 s of the cold start, the loop in ~0
+                for q in range(cnt):
+                    new[q] = out[q]
                 out = new
             out[cnt] = nd - nl2
             cnt += 1
