@@ -64,9 +64,15 @@ def _morton_keys(x, lo, scale, bits):
 def _leaf_boxes(xs, R, leaf_size, nleaf, nl2):
     n, d = xs.shape
     nn = 2 * nl2
-    lo = np.full((nn, d), np.inf)
-    hi = np.full((nn, d), -np.inf)
-    rmax = np.zeros(nn)
+    # filled by loops: np.full costs more compile time than the whole search
+    lo = np.empty((nn, d))
+    hi = np.empty((nn, d))
+    rmax = np.empty(nn)
+    for nd in range(nn):
+        rmax[nd] = 0.0
+        for k in range(d):
+            lo[nd, k] = np.inf
+            hi[nd, k] = -np.inf
     for leaf in range(nleaf):
         node = nl2 + leaf
         for i in range(leaf * leaf_size, min(n, (leaf + 1) * leaf_size)):

@@ -126,8 +126,9 @@ def _build(keys, lo, side, leaf_size, levels, cap):
     children of one node are contiguous. Returns ``links`` (n_nodes, 5):
     first child (-1 for a leaf), number of children, first and one-past-last
     particle, level; and ``cen`` (n_nodes, 3), the cubes' centres. Both are
-    empty when the tree needs more than ``cap`` nodes: the caller retries
-    with more (growing the arrays in here would cost seconds of compile time).
+    and the number of nodes used, 0 when the tree needs more than ``cap``
+    nodes: the caller then retries with more. (Growing or slicing the arrays
+    in here would cost seconds of compile time; the caller slices.)
     """
     n = keys.shape[0]
     links = np.empty((cap, 5), dtype=np.int64)
@@ -156,7 +157,7 @@ def _build(keys, lo, side, leaf_size, levels, cap):
                 while k < e and ((keys[k] >> shift) & 7) == o:
                     k += 1
                 if nnodes == cap:
-                    return links[:0].copy(), cen[:0].copy()
+                    return links, cen, 0
                 links[nnodes, 2] = j
                 links[nnodes, 3] = k
                 links[nnodes, 4] = lev + 1
@@ -167,7 +168,7 @@ def _build(keys, lo, side, leaf_size, levels, cap):
                 nnodes += 1
                 j = k
         i += 1
-    return links[:nnodes].copy(), cen[:nnodes].copy()
+    return links, cen, nnodes
 
 
 def _extents(xs, hs, first, last, out, k0, k1):
@@ -579,8 +580,9 @@ class TreeGravity(Gravity):
         hs = np.ascontiguousarray(h[order])
         cap = 2 * (n // int(self.leaf_size)) + 64
         while True:
-            links, cen = k.build(keys, lo, side, int(self.leaf_size), LEVELS, cap)
-            if links.shape[0]:
+            links, cen, used = k.build(keys, lo, side, int(self.leaf_size), LEVELS, cap)
+            if used:
+                links, cen = links[:used].copy(), cen[:used].copy()
                 break
             cap *= 4
         nn = links.shape[0]
