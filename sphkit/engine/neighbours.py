@@ -18,6 +18,14 @@ Method
    :math:`r_{ij} < \max(R_i, R_j)`, the symmetric criterion that lets
    either particle of a pair see the other (grad-h schemes need it; the
    constant-h pair-mean criterion is a subset).
+4. In an open 3D box (planets, every self-gravitating scene) the particle
+   tests merge consecutive candidate leaves into runs of particles, on
+   positions split by axis, indexed unsigned: numba then drops the
+   negative-index wrap-around and the test loop vectorises (1.2 against
+   15 ns per tested particle, measured on this project's 2-core VM); the
+   hits are written without a branch (:func:`_fill_run`). Periodic boxes
+   and 1D/2D use the general loop; both give the same lists, in the same
+   order.
 
 The result is a compact per-particle list (CSR: ``offsets`` of length N + 1
 and ``nbr`` in int32), memory O(N x neighbours), nothing per pair in

@@ -507,10 +507,10 @@ class TreeGravity(Gravity):
     call, not at construction (constructing only checks that numba is
     installed). Measured in a fresh interpreter (benchmarks/bench_startup.py;
     2-core x86-64 VM, numba 0.68.1, numpy 2.4.6, Python 3.11): with an empty
-    numba cache (the first run after installing or editing this file) 27 s
-    of compiling on an afternoon when the VM ran ~2.3x slow, most of it the
-    parallel walk (19 s); with the cache filled (every later process) 0.07 s
-    to load the kernels once numba is imported. :meth:`compile` pays it ahead of
+    numba cache (the first run after installing or editing this file) 12 s
+    of compiling (2026-12-16 evening, the VM about 2x slower than on a quiet
+    morning), most of it the walk; with the cache filled (every later
+    process) 0.07 s to load the kernels once numba is imported. :meth:`compile` pays it ahead of
     time. Per evaluation afterwards (wall, both cores, polytrope planet,
     theta = 0.6): 4.5 ms at N = 10^3, 0.10 s at 10^4, 1.1 s at 10^5.
 
