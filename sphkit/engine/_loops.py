@@ -98,10 +98,10 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
 
     A particle whose h would outgrow the list's validity
     (K_SUPPORT h + 2 disp > R_i) stops with ``overflow_out[i] = True``.
-    ``with_zeta``: also the softening's grad-h term of :func:`softening_zeta`
-    at the solved h, over the same list while it is in cache (for kernels
-    with K_SUPPORT >= 2, whose support covers the softening's 2h; the
-    results are those of :func:`softening_zeta`, bit for bit).
+    ``with_zeta``: also the softening's grad-h factor (:func:`_zeta`) at the
+    solved h, over the same list while it is in cache (for kernels with
+    K_SUPPORT >= 2, whose support covers the softening's 2h; the results
+    are those of the separate pass :func:`softening_zeta`, bit for bit).
     """
     for i in range(i0, i1):
         hh = min(max(h0[i], h_min), h_max)
@@ -146,7 +146,7 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
         active_out[i] = active
         overflow_out[i] = overflow
         if with_zeta:
-            zeta_out[i] = _zeta(xs, ms, offsets, nbr, per, L, i, hh, rho)
+            zeta_out[i] = _zeta(xs, ms, h0, offsets, nbr, per, L, i, hh, rho)
 
 
 def density_constant(xs, ms, hs, offsets, nbr, per, L, rho_out, i0, i1):
@@ -168,15 +168,19 @@ def dw_dr(r, h):
     return K_SIGMA / h**(DIM + 1) * k_df(r / h)
 
 
-def _zeta(xs, ms, offsets, nbr, per, L, i, hi, rho_i):
-    """zeta_i of :func:`softening_zeta` at h_i = ``hi`` for K_SUPPORT >= 2 (every
-    pair within the softening's 2 h_i is then within K_SUPPORT max(h_i, h_j))."""
+def _zeta(xs, ms, hs, offsets, nbr, per, L, i, hi, rho_i):
+    """zeta_i = -h_i/(d rho_i) sum_j m_j d phi(r_ij, h_i)/d h_i at h_i = ``hi``
+    (the softening's grad-h factor), over the pairs within 2 h_i and within
+    K_SUPPORT max(h_i, h_j). For K_SUPPORT >= 2 the second holds whenever the
+    first does and ``hs`` is not read (the density pass calls it before every
+    h is solved)."""
     s = 0.0
     dx = np.empty(DIM)
     for kk in range(offsets[i], offsets[i + 1]):
         j = nbr[kk]
         r2 = _sep(xs, i, j, per, L, dx)
-        if r2 < (2.0 * hi) ** 2:
+        if r2 < (2.0 * hi) ** 2 and (K_SUPPORT >= 2.0 or
+                                      r2 < (K_SUPPORT * max(hi, hs[j])) ** 2):
             r = math.sqrt(r2)
             fr, phi = pair_softening(r, hi)
             s += ms[j] * (-(phi + r2 * fr) / hi)
@@ -184,19 +188,10 @@ def _zeta(xs, ms, offsets, nbr, per, L, i, hi, rho_i):
 
 
 def softening_zeta(xs, ms, hs, rho, offsets, nbr, per, L, zeta_out, i0, i1):
-    """zeta_i = -h_i/(d rho_i) sum_j m_j d phi(r_ij, h_i)/d h_i (softening grad-h)."""
+    """:func:`_zeta` of every particle at its solved h (a pass of its own, for
+    kernels narrower than the softening's 2h)."""
     for i in range(i0, i1):
-        hi = hs[i]
-        s = 0.0
-        dx = np.empty(DIM)
-        for kk in range(offsets[i], offsets[i + 1]):
-            j = nbr[kk]
-            r2 = _sep(xs, i, j, per, L, dx)
-            if r2 < (2.0 * hi) ** 2 and r2 < (K_SUPPORT * max(hi, hs[j])) ** 2:
-                r = math.sqrt(r2)
-                fr, phi = pair_softening(r, hi)
-                s += ms[j] * (-(phi + r2 * fr) / hi)
-        zeta_out[i] = -hi / (DIM * rho[i]) * s
+        zeta_out[i] = _zeta(xs, ms, hs, offsets, nbr, per, L, i, hs[i], rho[i])
 
 
 def pair_factors(p, rho, omega, zeta, hs, adaptive, A, Z, gn, ih, i0, i1):

@@ -156,11 +156,12 @@ def _candidates(leaf, lo, hi, rmax, nl2, per, L, open3):
 
 def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr, counts, fill,
                leaf0, leaf1):
-    """Search of the leaves ``leaf0:leaf1`` (threaded over leaf ranges)."""
+    """Search of the leaves ``leaf0:leaf1`` (threaded over leaf ranges): the
+    general loop, any dimension, periodic axes by minimum image (an open 3D
+    box runs :func:`_leaf_pass_open3`)."""
     n, d = xs.shape
-    open3 = d == 3 and not (per[0] or per[1] or per[2])
     for leaf in range(leaf0, leaf1):
-        cand = _candidates(leaf, lo, hi, rmax, nl2, per, L, open3)
+        cand = _candidates(leaf, lo, hi, rmax, nl2, per, L, False)
         for i in range(leaf * leaf_size, min(n, (leaf + 1) * leaf_size)):
             Ri = R[i]
             c = 0
@@ -171,34 +172,13 @@ def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
                 # skip a leaf whose box lies beyond reach of this particle
                 reach = max(Ri, rmax[node])
                 s = 0.0
-                if open3:
-                    for k in range(3):
-                        g = max(lo[node, k] - xs[i, k], xs[i, k] - hi[node, k], 0.0)
-                        s += g * g
-                else:
-                    for k in range(d):
-                        g = _gap(xs[i, k], xs[i, k], lo[node, k], hi[node, k], per[k], L[k])
-                        s += g * g
+                for k in range(d):
+                    g = _gap(xs[i, k], xs[i, k], lo[node, k], hi[node, k], per[k], L[k])
+                    s += g * g
                 if not s < reach * reach:
                     continue
                 j0 = cand[ci] * leaf_size
                 j1 = min(n, j0 + leaf_size)
-                if open3:
-                    # the common case, unrolled: open box in 3D
-                    x0 = xs[i, 0]
-                    x1 = xs[i, 1]
-                    x2 = xs[i, 2]
-                    for j in range(j0, j1):
-                        d0 = x0 - xs[j, 0]
-                        d1 = x1 - xs[j, 1]
-                        d2 = x2 - xs[j, 2]
-                        r2 = d0 * d0 + d1 * d1 + d2 * d2
-                        Rij = max(Ri, R[j])
-                        if r2 < Rij * Rij and j != i:
-                            if fill and c < room:
-                                nbr[pos + c] = j
-                            c += 1
-                    continue
                 for j in range(j0, j1):
                     if j == i:
                         continue
