@@ -69,3 +69,50 @@ def test_positive_control_tree_imports_the_tree_module():
                           "g = choose_gravity(10, method='tree')\n")
     assert loaded["sphkit.gravity"] is True
     assert loaded["sphkit.gravity.tree"] is True
+
+
+_COMPILED_NAMES = r"""
+import json, os, sys
+import numpy as np
+from numba.core import event
+from sphkit import (AdaptiveH, CubicSpline, IdealGas, MonaghanViscosity, Particles,
+                    Simulation)
+rng = np.random.default_rng(5)
+n = 600
+p = Particles(x=rng.normal(size=(n, 3)) * 0.4, v=np.zeros((n, 3)), m=np.full(n, 1 / n),
+              u=np.full(n, 0.05), h=np.full(n, 0.15))
+gravity = None
+if sys.argv[1] == "gravity":
+    from sphkit.gravity import DirectGravity
+    gravity = DirectGravity(engine="numpy")
+with event.install_recorder("numba:compile") as rec:
+    Simulation(particles=p, kernel=CubicSpline(3), eos=IdealGas(5 / 3),
+               viscosity=MonaghanViscosity(), smoothing=AdaptiveH(), gravity=gravity,
+               engine="compiled").refresh()
+print(json.dumps(sorted({e.data["dispatcher"].py_func.__name__ for _, e in rec.buffer
+                         if "dispatcher" in e.data})))
+"""
+
+
+def compiled_in_fresh_caches(kind: str, tmp_path) -> list:
+    """Names of the functions numba compiles for a first 3D right-hand side with
+    empty caches (seed 5), without or with self-gravity."""
+    import os
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / kind), SPHKIT_CACHE=str(tmp_path / kind))
+    proc = subprocess.run([sys.executable, "-c", _COMPILED_NAMES, kind], capture_output=True,
+                          text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_compiled_hydro_scene_compiles_no_softening(tmp_path):
+    """The engine's density pass can sum the softening's grad-h factor; a scene
+    without gravity must not compile that code (numba prunes the branch), while a
+    scene with gravity does (the positive control)."""
+    soft = {"_zeta", "pair_softening", "softening_zeta"}
+    hydro = compiled_in_fresh_caches("hydro", tmp_path)
+    print("hydro compiles", hydro)
+    assert "density_adaptive" in hydro and not soft & set(hydro)
+    grav = compiled_in_fresh_caches("gravity", tmp_path)
+    print("gravity compiles", grav)
+    assert {"_zeta", "pair_softening"} <= set(grav)

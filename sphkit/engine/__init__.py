@@ -224,7 +224,7 @@ class CompiledEngine:
         zeta_s = None
         if self.adaptive:
             fuse = bool(zeta) and float(self.kernel.support) >= 2.0
-            zeta_s = np.empty(n if fuse else 0)
+            zeta_s = np.empty(n) if fuse else None
             h0 = np.clip(hs, s.h_min, s.h_max)
             h_out = np.empty(n)
             rho = np.empty(n)
@@ -236,7 +236,7 @@ class CompiledEngine:
                 L = self.lists
                 run(mod.density_adaptive, n, xs, ms, h0, L.offsets, L.nbr, L.R, disp, self.per,
                     self.L, float(s.eta), float(s.tol), int(s.max_iter), float(s.h_min),
-                    float(s.h_max), h_out, rho, drho, active, overflow, fuse, zeta_s,
+                    float(s.h_max), h_out, rho, drho, active, overflow, zeta_s,
                     nthreads=self._nthreads())
                 if not overflow.any():
                     break
@@ -259,10 +259,10 @@ class CompiledEngine:
                 h1, r1, d1 = np.empty(n), np.empty(n), np.empty(n)
                 a1 = np.zeros(n, dtype=np.bool_)
                 o1 = np.zeros(n, dtype=np.bool_)
-                z1 = np.empty_like(zeta_s)
+                z1 = np.empty(n) if fuse else None
                 run(mod.density_adaptive, n, xs, ms, h_out, L.offsets, L.nbr, L.R, 0.0,
                     self.per, self.L, float(s.eta), float(s.tol), 0, float(s.h_min),
-                    float(s.h_max), h1, r1, d1, a1, o1, fuse, z1, nthreads=self._nthreads())
+                    float(s.h_max), h1, r1, d1, a1, o1, z1, nthreads=self._nthreads())
                 rho[out], drho[out], active[out] = r1[out], d1[out], True
                 if fuse:
                     zeta_s[out] = z1[out]
@@ -280,7 +280,7 @@ class CompiledEngine:
             omega = None
             failed_s = np.zeros(0, dtype=np.int64)
         self._s = {"xs": xs, "ms": ms, "hs": hs, "rho": rho, "omega": omega,
-                   "zeta": zeta_s if zeta_s is not None and zeta_s.size == n else None}
+                   "zeta": zeta_s}
         un = self._unsort
         failed = np.sort(self.order[failed_s]) if failed_s.size else failed_s
         return DensityResult(un(rho), un(hs), None if omega is None else un(omega), None,

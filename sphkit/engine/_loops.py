@@ -93,15 +93,17 @@ def _sums(xs, ms, offsets, nbr, per, L, i, hh):
 
 def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_iter,
                      h_min, h_max, h_out, rho_out, drho_out, active_out, overflow_out,
-                     with_zeta, zeta_out, i0, i1):
+                     zeta_out, i0, i1):
     """Per-particle h-rho Newton-Raphson solve (AdaptiveH), fused with the sums.
 
     A particle whose h would outgrow the list's validity
     (K_SUPPORT h + 2 disp > R_i) stops with ``overflow_out[i] = True``.
-    ``with_zeta``: also the softening's grad-h factor (:func:`_zeta`) at the
-    solved h, over the same list while it is in cache (for kernels with
-    K_SUPPORT >= 2, whose support covers the softening's 2h; the results
-    are those of the separate pass :func:`softening_zeta`, bit for bit).
+    ``zeta_out`` (an array, not None): also the softening's grad-h factor
+    (:func:`_zeta`) at the solved h, over the same list while it is in cache
+    (for kernels with K_SUPPORT >= 2, whose support covers the softening's
+    2h; the results are those of the separate pass :func:`softening_zeta`,
+    bit for bit). With None, numba prunes the branch before compiling, so a
+    scene without gravity compiles no softening code.
     """
     for i in range(i0, i1):
         hh = min(max(h0[i], h_min), h_max)
@@ -145,7 +147,7 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
         drho_out[i] = drho
         active_out[i] = active
         overflow_out[i] = overflow
-        if with_zeta:
+        if zeta_out is not None:
             zeta_out[i] = _zeta(xs, ms, h0, offsets, nbr, per, L, i, hh, rho)
 
 
