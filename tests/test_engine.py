@@ -236,6 +236,42 @@ def test_neighbour_lists_equal_brute_force(dim, periodic):
             assert np.array_equal(lists.nbr[lists.offsets[i]:lists.offsets[i + 1]], want[i])
 
 
+def test_neighbour_lists_on_extreme_sets():
+    """The open 3D search against brute force where runs and buffers hit their
+    edges: one particle, fewer than a leaf, all positions equal, a block of
+    duplicates, one radius covering everything, radii spanning 10^9 (seed 3)."""
+    from sphkit.engine.neighbours import build_lists, morton_order
+
+    rng = np.random.default_rng(3)
+    print("seed 3")
+    x_dup = rng.random((300, 3))
+    x_dup[100:150] = x_dup[100]
+    cases = {
+        "one": (rng.random((1, 3)), np.array([0.1])),
+        "fewer than a leaf": (rng.random((7, 3)), np.full(7, 0.6)),
+        "all equal": (np.zeros((40, 3)), np.full(40, 0.1)),
+        "duplicates": (x_dup, np.full(300, 0.15)),
+        "one covers all": (rng.random((500, 3)), np.r_[np.full(499, 0.05), 10.0]),
+        "spread 1e9": (np.r_[rng.random((250, 3)) * 1e-6, rng.random((250, 3)) * 1e3],
+                       np.r_[np.full(250, 1e-7), np.full(250, 50.0)]),
+    }
+    for name, (x, R) in cases.items():
+        o = morton_order(x)
+        xs, Rs = np.ascontiguousarray(x[o]), R[o]
+        d = xs[:, None, :] - xs[None, :, :]
+        near = (d ** 2).sum(-1) < np.maximum(Rs[:, None], Rs[None, :]) ** 2
+        np.fill_diagonal(near, False)
+        for guess in (None, np.zeros(len(R), dtype=np.int64)):
+            lists = build_lists(xs, Rs, np.zeros(3, dtype=bool), np.ones(3), guess=guess)
+            got = np.zeros_like(near)
+            for i in range(len(R)):
+                got[i, lists.nbr[lists.offsets[i]:lists.offsets[i + 1]]] = True
+            assert np.array_equal(got, near), name
+            # ... each neighbour once
+            assert np.array_equal(np.diff(lists.offsets), near.sum(axis=1)), name
+        print(f"  {name}: {len(lists)} entries")
+
+
 def test_h_outgrowing_its_list_is_re_searched():
     """Start with h at a third of the solution: the solve overflows the lists,
     which are widened and searched again; the answer still equals the reference."""
