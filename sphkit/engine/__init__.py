@@ -156,12 +156,16 @@ class CompiledEngine:
                 "expected support x h < L/2: use a larger box or a smaller h")
         return np.minimum(R, half * (1.0 - 1e-9))
 
-    def _build(self, xs, R, hs, same_order=False):
+    def _build(self, xs, R, hs, same_order=False, previous=None):
+        """Search afresh; ``previous``: the last lists' counts in the new order
+        (after a re-sort), which size a one-pass search like ``same_order``."""
         R = self._check_radius(R, hs)
         guess = None
         if same_order and self.lists is not None:
-            # the previous counts in the same order bound the new ones closely
-            guess = (np.diff(self.lists.offsets) * 1.25).astype(np.int64) + 8
+            previous = np.diff(self.lists.offsets)
+        if previous is not None:
+            # the previous counts bound the new ones closely
+            guess = (previous * 1.25).astype(np.int64) + 8
         self.lists = self._nb.build_lists(xs, R, self.per, self.L, self.leaf_size, guess,
                                           nthreads=self._nthreads())
         self.rebuilds += 1
@@ -185,10 +189,15 @@ class CompiledEngine:
                 self._build(xs, sup * hs * (1.0 + self.skin), hs, same_order=True)
                 return xs, hs, 0.0
         self._since_sort = 0
+        previous = None
+        if self.order is not None and self.order.size == n and self.lists is not None:
+            previous = np.empty(n, dtype=np.int64)       # by particle, then re-sorted
+            previous[self.order] = np.diff(self.lists.offsets)
         self.order = self._nb.morton_order(x, self.box)
         xs = np.ascontiguousarray(x[self.order])
         hs = np.ascontiguousarray(h[self.order], dtype=float)
-        self._build(xs, sup * hs * (1.0 + self.skin), hs)
+        self._build(xs, sup * hs * (1.0 + self.skin), hs,
+                    previous=None if previous is None else previous[self.order])
         return xs, hs, 0.0
 
     def _unsort(self, a):
