@@ -265,14 +265,15 @@ class Simulation:
         _check_finite(t, x, v, u, "in a right-hand-side evaluation at stage time t "
                       "(try a smaller timestep)")
         eng = self._resolve_engine()
+        grav = self.gravity
+        # the compiled engine fuses the softening's grad-h term into its loops
+        # when the solver keeps the default (cubic spline softening of length h):
+        # its factor zeta comes out of the density pass, the term out of the forces
+        fuse_soft = grav is not None and self.gravity_gradh and _default_gradh(grav)
         if eng is None:
             dens = self.smoothing.density(self.kernel, x, p.m, p.h, self.box)
         else:
-            # the softening's grad-h term, when the force loop will want it,
-            # comes out of the density pass (see CompiledEngine.density)
-            grav = self.gravity
-            dens = eng.density(x, p.m, p.h, zeta=grav is not None and self.gravity_gradh
-                               and _default_gradh(grav))
+            dens = eng.density(x, p.m, p.h, zeta=fuse_soft)
         rho, h = dens.rho, dens.h
         try:
             self.eos.validate(rho, u)
@@ -281,16 +282,13 @@ class Simulation:
                                  indices=e.indices) from None
         pr = self.eos.pressure(rho, u)
         cs = self.eos.sound_speed(rho, u)
-        grav = self.gravity
         gradh = grav is not None and dens.omega is not None and self.gravity_gradh
         if eng is None:
             f = hydro_forces(self.kernel, dens.pairs, v, p.m, rho, pr, cs, h,
                              self.viscosity, dens.omega)
             a, dudt, vsig, n_pairs = f.a, f.dudt, f.vsig, len(dens.pairs)
         else:
-            # the softening's grad-h term is fused into the force loop when the
-            # solver keeps the default (cubic spline softening of length h)
-            fused = gradh and _default_gradh(grav)
+            fused = fuse_soft and dens.omega is not None
             a, dudt, vsig, n_pairs = eng.forces(v, pr, cs, grav.G if fused else None)
         phi = None
         if grav is not None:

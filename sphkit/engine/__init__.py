@@ -232,7 +232,7 @@ class CompiledEngine:
         sup = float(self.kernel.support)
         zeta_s = None
         if self.adaptive:
-            fuse = bool(zeta) and float(self.kernel.support) >= 2.0
+            fuse = bool(zeta) and sup >= 2.0
             zeta_s = np.empty(n) if fuse else None
             h0 = np.clip(hs, s.h_min, s.h_max)
             h_out = np.empty(n)
@@ -310,14 +310,13 @@ class CompiledEngine:
         L = self.lists
         nt = self._nthreads()
         omega = s["omega"] if s["omega"] is not None else np.ones(0)
-        if G is not None and s["omega"] is not None and s["zeta"] is not None:
-            zeta = s["zeta"]            # computed in the density pass
-        elif G is not None and s["omega"] is not None:
-            zeta = np.empty(n)
-            run(mod.softening_zeta, n, s["xs"], s["ms"], s["hs"], s["rho"], L.offsets, L.nbr,
-                self.per, self.L, zeta, nthreads=nt)
-        else:
-            zeta = np.zeros(0)
+        zeta = np.zeros(0)
+        if G is not None and s["omega"] is not None:
+            zeta = s["zeta"]            # computed in the density pass, or here
+            if zeta is None:
+                zeta = np.empty(n)
+                run(mod.softening_zeta, n, s["xs"], s["ms"], s["hs"], s["rho"], L.offsets,
+                    L.nbr, self.per, self.L, zeta, nthreads=nt)
         A, Z, gn, ih = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
         run(mod.pair_factors, n, ps, s["rho"], omega, zeta, s["hs"], self.adaptive, A, Z, gn, ih,
             nthreads=1)

@@ -125,10 +125,11 @@ def _build(keys, lo, side, leaf_size, levels, cap):
     Nodes are numbered breadth first, so a node's children follow it and the
     children of one node are contiguous. Returns ``links`` (n_nodes, 5):
     first child (-1 for a leaf), number of children, first and one-past-last
-    particle, level; and ``cen`` (n_nodes, 3), the cubes' centres. Both are
-    and the number of nodes used, 0 when the tree needs more than ``cap``
-    nodes: the caller then retries with more. (Growing or slicing the arrays
-    in here would cost seconds of compile time; the caller slices.)
+    particle, level; ``cen`` (n_nodes, 3), the cubes' centres; and the
+    number of nodes used (the arrays hold ``cap`` rows), 0 when the tree
+    needs more than ``cap`` nodes: the caller then retries with more.
+    (Growing or slicing the arrays in here would cost seconds of compile
+    time; the caller slices.)
     """
     n = keys.shape[0]
     links = np.empty((cap, 5), dtype=np.int64)
