@@ -317,16 +317,15 @@ class CompiledEngine:
                 zeta = np.empty(n)
                 run(mod.softening_zeta, n, s["xs"], s["ms"], s["hs"], s["rho"], L.offsets,
                     L.nbr, self.per, self.L, zeta, nthreads=nt)
-        A, Z, gn, ih = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-        run(mod.pair_factors, n, ps, s["rho"], omega, zeta, s["hs"], self.adaptive, A, Z, gn, ih,
-            nthreads=1)
+        Q = np.empty((n, mod._NQ))
+        run(mod.pair_factors, n, s["xs"], vs, s["ms"], ps, s["rho"], cs, omega, zeta, s["hs"],
+            self.adaptive, Q, nthreads=nt)
         a = np.empty((n, self.kernel.dim))
         du = np.empty(n)
         vsig = np.empty(n)
         nn = np.empty(n, dtype=np.int64)
-        run(mod.forces, n, s["xs"], vs, s["ms"], s["hs"], s["rho"], cs, A, Z, gn, ih,
-            float(G) if G is not None else 0.0, self.adaptive, zeta.shape[0] == n, L.offsets,
-            L.nbr, self.per, self.L, a, du, vsig, nn, nthreads=nt)
+        run(mod.forces, n, Q, float(G) if G is not None else 0.0, self.adaptive,
+            zeta.shape[0] == n, L.offsets, L.nbr, self.per, self.L, a, du, vsig, nn, nthreads=nt)
         un = self._unsort
         return un(a), un(du), un(vsig), int(nn.sum()) // 2
 

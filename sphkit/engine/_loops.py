@@ -73,22 +73,67 @@ def _self_sums(m, hh):
     return m * norm * f0, -m * norm / hh * (DIM * f0)
 
 
-def _sums(xs, ms, offsets, nbr, per, L, i, hh):
-    """rho_i and d rho_i / d h_i at smoothing length hh (self term included)."""
-    rho, drho = _self_sums(ms[i], hh)
+def _r2(xs, i, j, per, L):
+    """|x_i - x_j|^2 (minimum image on periodic axes)."""
+    r2 = 0.0
+    for k in range(DIM):
+        d = xs[i, k] - xs[j, k]
+        if per[k]:
+            d -= L[k] * math.floor(d / L[k] + 0.5)
+        r2 += d * d
+    return r2
+
+
+def _gather(xs, ms, offsets, nbr, per, L, i, rb, mb):
+    """Distances r_ij and masses m_j of particle i's list into ``rb``, ``mb``
+    (their count is the list's length): computed once per particle, however
+    many sums its Newton solve takes."""
+    n = np.uint64(0)
+    for kk in range(np.uint64(offsets[i]), np.uint64(offsets[i + 1])):
+        j = np.uint64(nbr[kk])
+        rb[n] = math.sqrt(_r2(xs, i, j, per, L))
+        mb[n] = ms[j]
+        n += np.uint64(1)
+    return n
+
+
+def _sums_r(rb, mb, nk, m_i, hh):
+    """rho_i and d rho_i / d h_i at smoothing length hh over the gathered list
+    (self term included). Free of branches, each pair's term selected by
+    q < K_SUPPORT, so that the loop vectorises (compiled with reassociation)."""
+    ih = 1.0 / hh
+    s_f = 0.0
+    s_d = 0.0
+    for k in range(np.uint64(nk)):
+        q = rb[k] * ih
+        fq = k_f(q)
+        dfq = k_df(q)
+        inside = q < K_SUPPORT
+        s_f += mb[k] * fq if inside else 0.0
+        s_d += mb[k] * (DIM * fq + q * dfq) if inside else 0.0
+    rho0, drho0 = _self_sums(m_i, hh)
     norm = K_SIGMA / hh**DIM
-    reach2 = (K_SUPPORT * hh) ** 2
-    dx = np.empty(DIM)
-    for kk in range(offsets[i], offsets[i + 1]):
-        j = nbr[kk]
-        r2 = _sep(xs, i, j, per, L, dx)
-        if r2 < reach2:
-            q = math.sqrt(r2) / hh
-            fq = k_f(q)
-            dfq = k_df(q)
-            rho += ms[j] * norm * fq
-            drho -= ms[j] * norm / hh * (DIM * fq + q * dfq)
-    return rho, drho
+    return rho0 + norm * s_f, drho0 - norm * ih * s_d
+
+
+def _zeta_r(rb, mb, nk, hi, rho_i):
+    """:func:`_zeta` over the gathered list, for kernels whose support covers
+    the softening's 2h (K_SUPPORT >= 2), so that every pair within 2 h_i is
+    in the list. Each pair's term -(phi + r^2 f/r) / h_i, in units of 1/h_i^2,
+    is ``b + q^2 a`` of the softening's pieces (``_inner`` below q = 1,
+    ``_outer`` from 1 to 2, (a, b) = (h^3 f/r, h phi)); both are evaluated and
+    one selected, so that the loop vectorises like :func:`_sums_r`."""
+    ih = 1.0 / hi
+    s = 0.0
+    for k in range(np.uint64(nk)):
+        q = rb[k] * ih
+        qi = min(q, 1.0)
+        qo = min(max(q, 1.0), 2.0)
+        ai, bi = _inner(qi)
+        ao, bo = _outer(qo, 1.0 / qo)
+        g = bi + qi * qi * ai if q < 1.0 else bo + qo * qo * ao
+        s += mb[k] * g if q < 2.0 else 0.0
+    return s * ih / (DIM * rho_i)
 
 
 def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_iter,
@@ -96,16 +141,23 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
                      zeta_out, i0, i1):
     """Per-particle h-rho Newton-Raphson solve (AdaptiveH), fused with the sums.
 
-    A particle whose h would outgrow the list's validity
-    (K_SUPPORT h + 2 disp > R_i) stops with ``overflow_out[i] = True``.
-    ``zeta_out`` (an array, not None): also the softening's grad-h factor
-    (:func:`_zeta`) at the solved h, over the same list while it is in cache
-    (for kernels with K_SUPPORT >= 2, whose support covers the softening's
-    2h; the results are those of the separate pass :func:`softening_zeta`,
-    bit for bit). With None, numba prunes the branch before compiling, so a
-    scene without gravity compiles no softening code.
+    Each particle's distances are gathered once (:func:`_gather`), and every
+    Newton step sums over them (:func:`_sums_r`). A particle whose h would
+    outgrow the list's validity (K_SUPPORT h + 2 disp > R_i) stops with
+    ``overflow_out[i] = True``. ``zeta_out`` (an array, not None): also the
+    softening's grad-h factor (:func:`_zeta_r`) at the solved h, from the
+    same gathered distances (for kernels with K_SUPPORT >= 2, whose support
+    covers the softening's 2h; kernels narrower than that take the separate
+    pass :func:`softening_zeta`). With None, numba prunes the branch before
+    compiling, so a scene without gravity compiles no softening code.
     """
+    most = 0
     for i in range(i0, i1):
+        most = max(most, offsets[i + 1] - offsets[i])
+    rb = np.empty(most)
+    mb = np.empty(most)
+    for i in range(i0, i1):
+        nk = _gather(xs, ms, offsets, nbr, per, L, i, rb, mb)
         hh = min(max(h0[i], h_min), h_max)
         lo = h_min
         hi = h_max
@@ -115,7 +167,7 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
         drho = 0.0
         converged_or_out = False
         for _ in range(max_iter):
-            rho, drho = _sums(xs, ms, offsets, nbr, per, L, i, hh)
+            rho, drho = _sums_r(rb, mb, nk, ms[i], hh)
             rho_h = ms[i] * (eta / hh)**DIM
             f = rho - rho_h
             df = drho + DIM * rho_h / hh
@@ -141,14 +193,14 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
                 converged_or_out = True
                 break
         if not converged_or_out:
-            rho, drho = _sums(xs, ms, offsets, nbr, per, L, i, hh)
+            rho, drho = _sums_r(rb, mb, nk, ms[i], hh)
         h_out[i] = hh
         rho_out[i] = rho
         drho_out[i] = drho
         active_out[i] = active
         overflow_out[i] = overflow
         if zeta_out is not None:
-            zeta_out[i] = _zeta(xs, ms, h0, offsets, nbr, per, L, i, hh, rho)
+            zeta_out[i] = _zeta_r(rb, mb, nk, hh, rho)
 
 
 def density_constant(xs, ms, hs, offsets, nbr, per, L, rho_out, i0, i1):
@@ -196,91 +248,197 @@ def softening_zeta(xs, ms, hs, rho, offsets, nbr, per, L, zeta_out, i0, i1):
         zeta_out[i] = _zeta(xs, ms, hs, offsets, nbr, per, L, i, hs[i], rho[i])
 
 
-def pair_factors(p, rho, omega, zeta, hs, adaptive, A, Z, gn, ih, i0, i1):
-    """Per-particle factors of :func:`forces`, computed once rather than once per
-    pair: the pressure term A = p/(Omega rho^2), Z = zeta/Omega (0 without
-    ``zeta``), and the kernel gradient's normalisation sigma/h^(d+1) with 1/h
-    (no power or division per pair; both sides of a pair read the same numbers).
+#: columns of the per-particle table of :func:`forces` (one row per particle,
+#: contiguous, so that a partner's numbers come from two cache lines): position,
+#: velocity (DIM each, from columns 0 and 3), h, 1/h, the kernel gradient's
+#: normalisation sigma/h^(d+1), A = p/(Omega rho^2), Z = zeta/Omega, c, rho, m
+_QV = 3
+_QH = 6
+_QIH = 7
+_QGN = 8
+_QA = 9
+_QZ = 10
+_QC = 11
+_QRHO = 12
+_QM = 13
+_NQ = 16
+
+
+def pair_factors(xs, vs, ms, p, rho, c, omega, zeta, hs, adaptive, Q, i0, i1):
+    """The rows of :func:`forces`' particle table ``Q`` (columns ``_Q*``), with the
+    per-particle factors computed once rather than once per pair: the pressure
+    term A = p/(Omega rho^2), Z = zeta/Omega (0 without ``zeta``), and the
+    kernel gradient's normalisation sigma/h^(d+1) with 1/h (no power or
+    division per pair; both sides of a pair read the same numbers).
     """
     with_zeta = zeta.shape[0] == p.shape[0]
     for i in range(i0, i1):
-        A[i] = p[i] / (rho[i] * rho[i])
-        Z[i] = 0.0
+        for k in range(DIM):
+            Q[i, k] = xs[i, k]
+            Q[i, _QV + k] = vs[i, k]
+        A = p[i] / (rho[i] * rho[i])
+        Z = 0.0
         if adaptive:
-            A[i] = A[i] / omega[i]
+            A = A / omega[i]
             if with_zeta:
-                Z[i] = zeta[i] / omega[i]
-        gn[i] = K_SIGMA / hs[i]**(DIM + 1)
-        ih[i] = 1.0 / hs[i]
+                Z = zeta[i] / omega[i]
+        Q[i, _QH] = hs[i]
+        Q[i, _QIH] = 1.0 / hs[i]
+        Q[i, _QGN] = K_SIGMA / hs[i]**(DIM + 1)
+        Q[i, _QA] = A
+        Q[i, _QZ] = Z
+        Q[i, _QC] = c[i]
+        Q[i, _QRHO] = rho[i]
+        Q[i, _QM] = ms[i]
 
 
-def forces(xs, vs, ms, hs, rho, c, A, Z, gn, ih, G, adaptive, with_zeta, offsets, nbr, per,
-           L, a_out, du_out, vsig_out, nn_out, i0, i1):
+#: rows of the pair buffer of :func:`forces`, one column per list entry
+_NB = 13
+
+
+def _gather_pairs(Q, offsets, nbr, per, L, i, B):
+    """Particle i's list into the columns of ``B``: dx, dy, dz (x_i - x_j, minimum
+    image), r^2, v_ij . x_ij, and h, 1/h, the kernel-gradient normalisation, A,
+    Z, c, rho, m of j (rows 0-12; rows DIM-2 unused below 3D); returns the count.
+    Indexed unsigned (no negative-index wrap-around in the loads)."""
+    n = np.uint64(0)
+    ui = np.uint64(i)
+    for kk in range(np.uint64(offsets[i]), np.uint64(offsets[i + 1])):
+        j = np.uint64(nbr[kk])
+        r2 = 0.0
+        vr = 0.0
+        for k in range(DIM):
+            d = Q[ui, k] - Q[j, k]
+            if per[k]:
+                d -= L[k] * math.floor(d / L[k] + 0.5)
+            B[k, n] = d
+            r2 += d * d
+            vr += (Q[ui, _QV + k] - Q[j, _QV + k]) * d
+        B[3, n] = r2
+        B[4, n] = vr
+        for q in range(_QH, _QM + 1):
+            B[q - 1, n] = Q[j, q]
+        n += np.uint64(1)
+    return n
+
+
+def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, T):
+    """Each gathered pair's force factor m_j F / r, du/dt term, signal speed and
+    whether it interacts (rows 0-3 of ``T``; zero where it does not).
+
+    One element per pair and no reduction, compiled without fast-math, so
+    that each pair term is the same floating-point number from either side
+    (the pairwise forces are antisymmetric to the last bit); free of
+    branches, so that the loop vectorises.
+    """
+    for k in range(np.uint64(nk)):
+        r2 = B[3, k]
+        vr = B[4, k]
+        hj = B[5, k]
+        hij = 0.5 * (hi + hj)
+        if adaptive:
+            reach = K_SUPPORT * max(hi, hj)
+        else:
+            reach = K_SUPPORT * hij
+        inside = r2 < reach * reach
+        r = math.sqrt(r2)
+        ir = 1.0 / (r if r > 0 else 1.0)
+        Aj = B[8, k]
+        if adaptive:
+            gi = gni * k_df(r * ihi)
+            gj = B[7, k] * k_df(r * B[6, k])
+            g = 0.5 * (gi + gj)
+        else:
+            g = dw_dr(r, hij)
+            gi = g
+            gj = g
+        cij = 0.5 * (ci + B[10, k])
+        if HAS_VISC:
+            visc, vsp = visc_pi(vr, r2, hij, 0.5 * (rhoi + B[11, k]), cij)
+        else:
+            visc = 0.0
+            vsp = cij
+        F = Ai * gi + Aj * gj + visc * g
+        if with_zeta:
+            F += 0.5 * G * (Zi * gi + B[9, k] * gj)
+        mj = B[12, k]
+        T[0, k] = mj * F * ir if inside else 0.0
+        T[1, k] = mj * (Ai * gi + 0.5 * visc * g) * (vr * ir) if inside else 0.0
+        T[2, k] = vsp if inside else 0.0
+        T[3, k] = 1.0 if inside else 0.0
+
+
+def _reduce_pairs(B, T, nk, acc):
+    """Sums of :func:`_pair_terms` over the list: acceleration into ``acc``;
+    returns (du/dt, the largest signal speed, the count of interacting pairs).
+    Compiled with reassociation (the sums vectorise); one fixed sequence of
+    operations per particle, whatever the thread count."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    du = 0.0
+    nn = 0.0
+    for k in range(np.uint64(nk)):
+        f = T[0, k]
+        ax -= f * B[0, k]
+        if DIM > 1:
+            ay -= f * B[1, k]
+        if DIM > 2:
+            az -= f * B[2, k]
+        du += T[1, k]
+        nn += T[3, k]
+    vs = 0.0
+    for k in range(np.uint64(nk)):
+        vs = max(vs, T[2, k])
+    acc[0] = ax
+    if DIM > 1:
+        acc[1] = ay
+    if DIM > 2:
+        acc[2] = az
+    return du, vs, nn
+
+
+def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_out, nn_out,
+           i0, i1):
     """Pressure, viscous (and softening grad-h) accelerations, du/dt, signal speed.
 
-    ``adaptive``: grad-h scheme (pairs within K_SUPPORT max(h_i, h_j));
-    otherwise the constant-h scheme with the pair-mean h. ``A``, ``Z``, ``gn``,
-    ``ih``: :func:`pair_factors`. ``with_zeta`` adds the softening's grad-h
-    term with gravitational constant ``G``.
+    ``Q``: the particle table of :func:`pair_factors`. ``adaptive``: grad-h
+    scheme (pairs within K_SUPPORT max(h_i, h_j)); otherwise the constant-h
+    scheme with the pair-mean h. ``with_zeta`` adds the softening's grad-h
+    term with gravitational constant ``G``. Per particle, three loops over
+    its list: a gather of the partners' numbers into contiguous rows
+    (:func:`_gather_pairs`), the pair terms (:func:`_pair_terms`) and their
+    sums (:func:`_reduce_pairs`); the last two vectorise.
     """
+    most = 0
     for i in range(i0, i1):
-        hi = hs[i]
-        Ai = A[i]
-        Zi = Z[i]
-        dx = np.empty(DIM)
-        acc = np.zeros(DIM)
-        du = 0.0
-        vsig = c[i]
-        nn = 0
-        for kk in range(offsets[i], offsets[i + 1]):
-            j = nbr[kk]
-            r2 = _sep(xs, i, j, per, L, dx)
-            hj = hs[j]
-            hij = 0.5 * (hi + hj)
-            if adaptive:
-                reach = K_SUPPORT * max(hi, hj)
-            else:
-                reach = K_SUPPORT * hij
-            if not r2 < reach * reach:
-                continue
-            nn += 1
-            r = math.sqrt(r2)
-            rsafe = r if r > 0 else 1.0
-            Aj = A[j]
-            if adaptive:
-                gi = gn[i] * k_df(r * ih[i])
-                gj = gn[j] * k_df(r * ih[j])
-                g = 0.5 * (gi + gj)
-            else:
-                g = dw_dr(r, hij)
-                gi = g
-                gj = g
-            vr = 0.0
-            for k in range(DIM):
-                vr += (vs[i, k] - vs[j, k]) * dx[k]
-            cij = 0.5 * (c[i] + c[j])
-            if HAS_VISC:
-                visc, vsp = visc_pi(vr, r2, hij, 0.5 * (rho[i] + rho[j]), cij)
-            else:
-                visc = 0.0
-                vsp = cij
-            F = Ai * gi + Aj * gj + visc * g
-            if with_zeta:
-                F += 0.5 * G * (Zi * gi + Z[j] * gj)
-            fm = ms[j] * F / rsafe
-            for k in range(DIM):
-                acc[k] -= fm * dx[k]
-            du += ms[j] * (Ai * gi + 0.5 * visc * g) * (vr / rsafe)
-            vsig = max(vsig, vsp)
+        most = max(most, offsets[i + 1] - offsets[i])
+    B = np.empty((_NB, most))
+    T = np.empty((4, most))
+    acc = np.zeros(3)
+    for i in range(i0, i1):
+        nk = _gather_pairs(Q, offsets, nbr, per, L, i, B)
+        _pair_terms(B, nk, Q[i, _QH], Q[i, _QIH], Q[i, _QGN], Q[i, _QA], Q[i, _QZ], Q[i, _QC],
+                    Q[i, _QRHO], G, adaptive, with_zeta, T)
+        du, vsp, nn = _reduce_pairs(B, T, nk, acc)
         for k in range(DIM):
             a_out[i, k] = acc[k]
         du_out[i] = du
-        vsig_out[i] = vsig
-        nn_out[i] = nn
+        vsig_out[i] = max(Q[i, _QC], vsp)
+        nn_out[i] = int(nn)
 
 
 #: the functions the generator compiles: (name, threaded over an index range)
-COMPILE = (("_sep", False), ("_self_sums", False), ("_sums", False), ("dw_dr", False),
-           ("_zeta", False),
+COMPILE = (("_sep", False), ("_r2", False), ("_self_sums", False), ("_gather", False),
+           ("_sums_r", False), ("dw_dr", False), ("_zeta", False), ("_zeta_r", False),
            ("density_adaptive", True), ("density_constant", True), ("softening_zeta", True),
-           ("pair_factors", True), ("forces", True))
+           ("pair_factors", True), ("_gather_pairs", False), ("_pair_terms", False),
+           ("_reduce_pairs", False), ("forces", True))
+
+#: functions compiled with reassociation and FMA contraction (so that their
+#: sums over a list vectorise), no finite-math assumptions. Each particle's
+#: sum is still one fixed sequence of operations, so results do not depend
+#: on the thread count.
+FASTMATH = {"_sums_r": ("nsz", "arcp", "contract", "reassoc"),
+            "_zeta_r": ("nsz", "arcp", "contract", "reassoc"),
+            "_reduce_pairs": ("nsz", "contract", "reassoc")}

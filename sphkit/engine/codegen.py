@@ -254,11 +254,14 @@ def generate(kernel, viscosity=None):
     names = [n for n in _defined_functions(block)]
     footer = ["", "", "# ---- compilation (generated) ----", "import numba as _numba"]
     for n in names:
-        footer.append(f"{n} = _numba.njit(cache=True)({n})")
+        footer.append(f"{n} = _numba.njit(cache=True, error_model='numpy')({n})")
     from . import _loops
     # the threaded loops release the GIL: sphkit._threads runs them on a pool
     for n, threaded in _loops.COMPILE:
-        footer.append(f"{n} = _numba.njit(cache=True{', nogil=True' if threaded else ''})({n})")
+        fast = _loops.FASTMATH.get(n)
+        footer.append(f"{n} = _numba.njit(cache=True, error_model='numpy'"
+                      f"{', nogil=True' if threaded else ''}"
+                      f"{f', fastmath=set({tuple(sorted(fast))!r})' if fast else ''})({n})")
     src = head + "# <components>\n" + block + "\n# </components>" + tail + "\n".join(footer) + "\n"
     key = hashlib.sha256(src.encode()).hexdigest()[:16]
     if key in _MODULES:
