@@ -18,6 +18,20 @@ last two arguments; :func:`sphkit._threads.run` hands the ranges to threads
 pairwise forces are antisymmetric and total momentum is conserved to
 round-off.
 
+The adaptive density pass and the force pass gather each particle's
+partners once into contiguous rows (distances and masses; for the forces
+the partners' rows of a per-particle table, :func:`pair_factors`), and then
+sum over them in loops without branches -- every pair term is evaluated
+and selected by its support test -- which the compiler vectorises. On the
+default collision's 1200 particles, 2 threads, measured in turns: density
+6.5 -> 1.2-1.5 ms per step, forces 4.7 -> 2.2-2.8 ms; a 10^5 hydro step
+0.50 -> 0.32 s (benchmarks/README.md). Three things make them vectorise:
+numba's numpy error model (a division by zero gives inf or nan, as on the
+numpy path, instead of a branch to an exception), unsigned indices (no
+negative-index wrap-around) and, for the sums only, reassociation
+(:data:`FASTMATH`). The pair terms themselves are compiled strictly, so that
+each is the same floating-point number seen from either side.
+
 The formulas are those of :mod:`sphkit.hydro` (the numpy reference) and
 :class:`sphkit.smoothing.AdaptiveH`; see their docstrings.
 """

@@ -25,6 +25,12 @@ simulation falls back to the numpy path with a one-line notice. A subclass
 is therefore compiled when it is written in the same style as the built-in
 components, and never silently wrong when it is not.
 
+Every function is compiled with numba's numpy error model (a division by
+zero gives inf or nan, as on the numpy path), which lets the pair loops
+vectorise. A component written without branches (``np.maximum``,
+``np.where``, ``np.clip``) vectorises with them; one with ``if`` on its
+argument still compiles and runs correctly, one pair at a time.
+
 The generated module is named by a hash of its source, in
 ``$SPHKIT_CACHE/engine`` (default ``~/.cache/sphkit/engine``), so a
 change to a component or to the engine gives a new module and a stale
