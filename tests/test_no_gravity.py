@@ -109,7 +109,7 @@ def test_compiled_hydro_scene_compiles_no_softening(tmp_path):
     """The engine's density pass can sum the softening's grad-h factor; a scene
     without gravity must not compile that code (numba prunes the branch), while a
     scene with gravity does (the positive control)."""
-    soft = {"_zeta", "_zeta_r", "_inner", "_outer", "pair_softening", "softening_zeta"}
+    soft = {"_zeta_r", "_inner", "_outer", "softening_zeta"}
     hydro = compiled_in_fresh_caches("hydro", tmp_path)
     print("hydro compiles", hydro)
     assert "density_adaptive" in hydro and not soft & set(hydro)

@@ -65,20 +65,8 @@ def visc_pi(vr, r2, h_ij, rho_ij, c_ij):
     return pi, vsig
 
 
-from sphkit.gravity.softening import pair_softening  # noqa: E402 (gravity scenes only)
+from sphkit.gravity.softening import _inner, _outer  # noqa: E402 (gravity scenes only)
 # </components>
-
-
-def _sep(xs, i, j, per, L, dx):
-    """dx = x_i - x_j (minimum image on periodic axes); returns r^2."""
-    r2 = 0.0
-    for k in range(DIM):
-        d = xs[i, k] - xs[j, k]
-        if per[k]:
-            d -= L[k] * math.floor(d / L[k] + 0.5)
-        dx[k] = d
-        r2 += d * d
-    return r2
 
 
 def _self_sums(m, hh):
@@ -131,12 +119,15 @@ def _sums_r(rb, mb, nk, m_i, hh):
 
 
 def _zeta_r(rb, mb, nk, hi, rho_i):
-    """:func:`_zeta` over the gathered list, for kernels whose support covers
-    the softening's 2h (K_SUPPORT >= 2), so that every pair within 2 h_i is
-    in the list. Each pair's term -(phi + r^2 f/r) / h_i, in units of 1/h_i^2,
-    is ``b + q^2 a`` of the softening's pieces (``_inner`` below q = 1,
-    ``_outer`` from 1 to 2, (a, b) = (h^3 f/r, h phi)); both are evaluated and
-    one selected, so that the loop vectorises like :func:`_sums_r`."""
+    """zeta_i = -h_i/(d rho_i) sum_j m_j d phi(r_ij, h_i)/d h_i at h_i = ``hi``
+    (the softening's grad-h factor) over gathered distances ``rb`` and masses
+    ``mb``, the pairs within 2 h_i. Each pair's term -(phi + r^2 f/r) / h_i, in
+    units of 1/h_i^2, is ``b + q^2 a`` of the softening's pieces (``_inner``
+    below q = 1, ``_outer`` from 1 to 2, (a, b) = (h^3 f/r, h phi)); both are
+    evaluated and one selected, so that the loop vectorises like
+    :func:`_sums_r`. The density pass calls it for kernels whose support
+    covers the softening's 2h (K_SUPPORT >= 2: every pair within 2 h_i is in
+    the list), :func:`softening_zeta` for the others."""
     ih = 1.0 / hi
     s = 0.0
     for k in range(np.uint64(nk)):
@@ -222,10 +213,9 @@ def density_constant(xs, ms, hs, offsets, nbr, per, L, rho_out, i0, i1):
     for i in range(i0, i1):
         hi = hs[i]
         rho = ms[i] * (K_SIGMA * k_f(0.0) / hi**DIM)
-        dx = np.empty(DIM)
         for kk in range(offsets[i], offsets[i + 1]):
             j = nbr[kk]
-            r2 = _sep(xs, i, j, per, L, dx)
+            r2 = _r2(xs, i, j, per, L)
             hij = 0.5 * (hi + hs[j])
             if r2 < (K_SUPPORT * hij) ** 2:
                 rho += ms[j] * (K_SIGMA / hij**DIM * k_f(math.sqrt(r2) / hij))
@@ -236,30 +226,24 @@ def dw_dr(r, h):
     return K_SIGMA / h**(DIM + 1) * k_df(r / h)
 
 
-def _zeta(xs, ms, hs, offsets, nbr, per, L, i, hi, rho_i):
-    """zeta_i = -h_i/(d rho_i) sum_j m_j d phi(r_ij, h_i)/d h_i at h_i = ``hi``
-    (the softening's grad-h factor), over the pairs within 2 h_i and within
-    K_SUPPORT max(h_i, h_j). For K_SUPPORT >= 2 the second holds whenever the
-    first does and ``hs`` is not read (the density pass calls it before every
-    h is solved)."""
-    s = 0.0
-    dx = np.empty(DIM)
-    for kk in range(offsets[i], offsets[i + 1]):
-        j = nbr[kk]
-        r2 = _sep(xs, i, j, per, L, dx)
-        if r2 < (2.0 * hi) ** 2 and (K_SUPPORT >= 2.0 or
-                                      r2 < (K_SUPPORT * max(hi, hs[j])) ** 2):
-            r = math.sqrt(r2)
-            fr, phi = pair_softening(r, hi)
-            s += ms[j] * (-(phi + r2 * fr) / hi)
-    return -hi / (DIM * rho_i) * s
-
-
 def softening_zeta(xs, ms, hs, rho, offsets, nbr, per, L, zeta_out, i0, i1):
-    """:func:`_zeta` of every particle at its solved h (a pass of its own, for
-    kernels narrower than the softening's 2h)."""
+    """:func:`_zeta_r` of every particle at its solved h, in a pass of its own,
+    for kernels narrower than the softening's 2h (K_SUPPORT < 2). The pairs are
+    then those within 2 h_i and within K_SUPPORT max(h_i, h_j) (the kernel's
+    pairs, which the lists hold): a listed pair beyond the second is moved to
+    r = 2 h_i, where its term is zero."""
+    most = 0
     for i in range(i0, i1):
-        zeta_out[i] = _zeta(xs, ms, hs, offsets, nbr, per, L, i, hs[i], rho[i])
+        most = max(most, offsets[i + 1] - offsets[i])
+    rb = np.empty(most)
+    mb = np.empty(most)
+    for i in range(i0, i1):
+        hi = hs[i]
+        nk = _gather(xs, ms, offsets, nbr, per, L, i, rb, mb)
+        for k in range(nk):
+            if not rb[k] < K_SUPPORT * max(hi, hs[nbr[offsets[i] + k]]):
+                rb[k] = 2.0 * hi
+        zeta_out[i] = _zeta_r(rb, mb, nk, hi, rho[i])
 
 
 #: columns of the per-particle table of :func:`forces` (one row per particle,
@@ -443,8 +427,8 @@ def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_
 
 
 #: the functions the generator compiles: (name, threaded over an index range)
-COMPILE = (("_sep", False), ("_r2", False), ("_self_sums", False), ("_gather", False),
-           ("_sums_r", False), ("dw_dr", False), ("_zeta", False), ("_zeta_r", False),
+COMPILE = (("_r2", False), ("_self_sums", False), ("_gather", False),
+           ("_sums_r", False), ("dw_dr", False), ("_zeta_r", False),
            ("density_adaptive", True), ("density_constant", True), ("softening_zeta", True),
            ("pair_factors", True), ("_gather_pairs", False), ("_pair_terms", False),
            ("_reduce_pairs", False), ("forces", True))

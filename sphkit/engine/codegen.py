@@ -27,9 +27,9 @@ components, and never silently wrong when it is not.
 
 Every function is compiled with numba's numpy error model (a division by
 zero gives inf or nan, as on the numpy path), which lets the pair loops
-vectorise. A component written without branches (``np.maximum``,
-``np.where``, ``np.clip``) vectorises with them; one with ``if`` on its
-argument still compiles and runs correctly, one pair at a time.
+vectorise. The numpy idioms above translate into code without branches
+(conditional expressions, min and max), so a component written on arrays
+vectorises with the loops.
 
 The generated module is named by a hash of its source, in
 ``$SPHKIT_CACHE/engine`` (default ``~/.cache/sphkit/engine``), so a
@@ -233,7 +233,7 @@ def _softening_source() -> str:
     path = Path(__file__).resolve().parents[1] / "gravity" / "softening.py"
     src = path.read_text()
     tree = ast.parse(src)
-    want = ("_inner", "_outer", "pair_softening")
+    want = ("_inner", "_outer")
     found = {n.name: ast.get_source_segment(src, n) for n in tree.body
              if isinstance(n, ast.FunctionDef) and n.name in want}
     return "\n\n\n".join(found[n] for n in want)
