@@ -25,12 +25,26 @@ sum over them in loops without branches -- every pair term is evaluated
 and selected by its support test -- which the compiler vectorises. On the
 default collision's 1200 particles, 2 threads, measured in turns: density
 6.5 -> 1.2-1.5 ms per step, forces 4.7 -> 2.2-2.8 ms; a 10^5 hydro step
-0.50 -> 0.32 s (benchmarks/README.md). Three things make them vectorise:
-numba's numpy error model (a division by zero gives inf or nan, as on the
-numpy path, instead of a branch to an exception), unsigned indices (no
-negative-index wrap-around) and, for the sums only, reassociation
-(:data:`FASTMATH`). The pair terms themselves are compiled strictly, so that
-each is the same floating-point number seen from either side.
+0.37-0.49 -> 0.22-0.23 s (benchmarks/README.md). Three things make them
+vectorise: numba's numpy error model (a division by zero gives inf or nan,
+as on the numpy path, instead of a branch to an exception), unsigned
+indices (no negative-index wrap-around) and, for the sums only,
+reassociation (:data:`FASTMATH`). The pair terms themselves are compiled
+strictly, so that each is the same floating-point number seen from either
+side (with the built-in components; a component that calls ``exp`` or
+``log`` could meet a vectorised maths library, where installed, in one
+side's sum and the scalar one in the other's, and then agree only to
+round-off).
+
+Reproducibility: a reassociated sum follows the vector width and FMA of
+the CPU it was compiled on (numba compiles for the host). Results are
+bit-identical for any thread count, and between machines with the same
+instruction set; on a CPU with another vector width or without FMA they
+agree to round-off, as the gravity loops already did. Sums in one fixed
+order without fast-math (four interleaved partial sums) would give the
+same bits everywhere, but cost 30 % of the 10^5 hydro step on this
+project's machine (0.27-0.30 against 0.20-0.23 s, measured in turns), so
+the engine does not use them.
 
 The formulas are those of :mod:`sphkit.hydro` (the numpy reference) and
 :class:`sphkit.smoothing.AdaptiveH`; see their docstrings.
@@ -122,7 +136,7 @@ def _zeta_r(rb, mb, nk, hi, rho_i):
     """zeta_i = -h_i/(d rho_i) sum_j m_j d phi(r_ij, h_i)/d h_i at h_i = ``hi``
     (the softening's grad-h factor) over gathered distances ``rb`` and masses
     ``mb``, the pairs within 2 h_i. Each pair's term -(phi + r^2 f/r) / h_i, in
-    units of 1/h_i^2, is ``b + q^2 a`` of the softening's pieces (``_inner``
+    units of 1/h_i^2, is -(b + q^2 a) of the softening's pieces (``_inner``
     below q = 1, ``_outer`` from 1 to 2, (a, b) = (h^3 f/r, h phi)); both are
     evaluated and one selected, so that the loop vectorises like
     :func:`_sums_r`. The density pass calls it for kernels whose support
