@@ -100,6 +100,14 @@ def _r2(xs, i, j, per, L):
     return r2
 
 
+def _longest(offsets, i0, i1):
+    """The longest list among particles ``i0:i1``: the size of a chunk's buffers."""
+    most = 0
+    for i in range(i0, i1):
+        most = max(most, offsets[i + 1] - offsets[i])
+    return most
+
+
 def _gather(xs, ms, offsets, nbr, per, L, i, rb, mb):
     """Distances r_ij and masses m_j of particle i's list into ``rb``, ``mb``
     (their count is the list's length): computed once per particle, however
@@ -170,9 +178,7 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
     pass :func:`softening_zeta`). With None, numba prunes the branch before
     compiling, so a scene without gravity compiles no softening code.
     """
-    most = 0
-    for i in range(i0, i1):
-        most = max(most, offsets[i + 1] - offsets[i])
+    most = _longest(offsets, i0, i1)
     rb = np.empty(most)
     mb = np.empty(most)
     for i in range(i0, i1):
@@ -246,9 +252,7 @@ def softening_zeta(xs, ms, hs, rho, offsets, nbr, per, L, zeta_out, i0, i1):
     then those within 2 h_i and within K_SUPPORT max(h_i, h_j) (the kernel's
     pairs, which the lists hold): a listed pair beyond the second is moved to
     r = 2 h_i, where its term is zero."""
-    most = 0
-    for i in range(i0, i1):
-        most = max(most, offsets[i + 1] - offsets[i])
+    most = _longest(offsets, i0, i1)
     rb = np.empty(most)
     mb = np.empty(most)
     for i in range(i0, i1):
@@ -311,7 +315,7 @@ _NB = 13
 def _gather_pairs(Q, offsets, nbr, per, L, i, B):
     """Particle i's list into the columns of ``B``: dx, dy, dz (x_i - x_j, minimum
     image), r^2, v_ij . x_ij, and h, 1/h, the kernel-gradient normalisation, A,
-    Z, c, rho, m of j (rows 0-12; rows DIM-2 unused below 3D); returns the count.
+    Z, c, rho, m of j (rows 0-12; rows DIM to 2 unused below 3D); returns the count.
     Indexed unsigned (no negative-index wrap-around in the loads)."""
     n = np.uint64(0)
     ui = np.uint64(i)
@@ -422,9 +426,7 @@ def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_
     (:func:`_gather_pairs`), the pair terms (:func:`_pair_terms`) and their
     sums (:func:`_reduce_pairs`); the last two vectorise.
     """
-    most = 0
-    for i in range(i0, i1):
-        most = max(most, offsets[i + 1] - offsets[i])
+    most = _longest(offsets, i0, i1)
     B = np.empty((_NB, most))
     T = np.empty((4, most))
     acc = np.zeros(3)
@@ -441,7 +443,7 @@ def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_
 
 
 #: the functions the generator compiles: (name, threaded over an index range)
-COMPILE = (("_r2", False), ("_self_sums", False), ("_gather", False),
+COMPILE = (("_r2", False), ("_self_sums", False), ("_longest", False), ("_gather", False),
            ("_sums_r", False), ("dw_dr", False), ("_zeta_r", False),
            ("density_adaptive", True), ("density_constant", True), ("softening_zeta", True),
            ("pair_factors", True), ("_gather_pairs", False), ("_pair_terms", False),
