@@ -106,7 +106,8 @@ def _get_pool(n):
         return _pool
 
 
-def run(kernel, n: int, *args, nthreads: int | None = None, chunks_per_thread: int = 4) -> None:
+def run(kernel, n: int, *args, nthreads: int | None = None, chunks_per_thread: int = 4,
+        cost=None) -> None:
     """Call ``kernel(*args, lo, hi)`` over ``[0, n)`` on ``nthreads`` threads.
 
     ``nthreads`` defaults to :func:`threads`; with one thread (or ``n`` too
@@ -116,18 +117,32 @@ def run(kernel, n: int, *args, nthreads: int | None = None, chunks_per_thread: i
     take one after the other (uneven work balances across them); the call
     returns when every chunk has finished, and an exception in a chunk is
     raised here.
+
+    ``cost`` (optional, length ``n + 1``, non-decreasing): the cumulative work
+    up to each item, e.g. a CSR neighbour list's offsets. The chunks then
+    carry equal work instead of equal numbers of items: a few particles with
+    a thousand neighbours each (a planet's debris) no longer land in one
+    chunk. The results are the same for any chunks.
     """
     nt = threads() if nthreads is None else int(nthreads)
     if nt <= 1 or n < 2:
         kernel(*args, 0, n)
         return
     k = min(n, nt * chunks_per_thread)
-    bounds = [n * c // k for c in range(k + 1)]
+    if cost is not None and cost[n] > cost[0]:
+        import numpy as np
+        total = float(cost[n] - cost[0])
+        marks = cost[0] + total * np.arange(k + 1) / k
+        bounds = np.searchsorted(cost[:n + 1], marks).tolist()
+        bounds[0], bounds[-1] = 0, n
+    else:
+        bounds = [n * c // k for c in range(k + 1)]
     chunks = iter(range(k))          # shared: each thread takes the next chunk
 
     def take():
         for c in chunks:
-            kernel(*args, bounds[c], bounds[c + 1])
+            if bounds[c + 1] > bounds[c]:
+                kernel(*args, bounds[c], bounds[c + 1])
 
     pool = _get_pool(nt - 1)
     # the calling thread works too: nt - 1 pool threads help it

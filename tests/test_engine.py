@@ -130,6 +130,28 @@ def test_compiled_direct_gravity_equals_numpy_and_conserves():
     assert np.linalg.norm(torque.sum(axis=0)) / np.abs(torque).sum() < 1e-15
 
 
+@pytest.mark.parametrize("n", [2, 5, 70, 513, 8300])
+def test_compiled_direct_gravity_tiles_cover_every_pair_once(n):
+    """The tiled direct sum (each pair once, shares added in block order) at
+    sizes below one block, at a ragged last block and with more than 32
+    blocks' worth of particles (larger blocks): equal to the numpy sum, and
+    momentum conserved to round-off."""
+    from sphkit.gravity import DirectGravity
+    from sphkit.gravity._compiled import _tile_size
+
+    rng = np.random.default_rng(60 + n)
+    print(f"seed {60 + n}, block {_tile_size(n)}")
+    x = rng.normal(size=(n, 3))
+    m = rng.random(n) + 0.5
+    h = 0.05 + 0.3 * rng.random(n)
+    a0, p0 = DirectGravity(engine="numpy").accelerations(x, m, h)
+    a1, p1 = DirectGravity(engine="compiled").accelerations(x, m, h)
+    assert np.max(np.abs(a1 - a0)) / np.max(np.abs(a0)) < RTOL
+    assert np.max(np.abs(p1 - p0)) / np.max(np.abs(p0)) < RTOL
+    f = m[:, None] * a1
+    assert np.linalg.norm(f.sum(axis=0)) / np.abs(f).sum() < 1e-15
+
+
 def test_momentum_and_energy_rate_to_round_off():
     """Pairwise antisymmetric forces: total momentum rate zero to round-off; the
     grad-h scheme without viscosity conserves energy exactly in continuous time:
@@ -171,6 +193,64 @@ def test_results_bit_identical_for_any_thread_count():
     assert one[0] == many[0] and one[0] >= 3
     for a, b in zip(one[1:], many[1:]):
         np.testing.assert_array_equal(a, b)
+
+
+def test_threads_share_work_by_cost_and_cover_every_item_once():
+    """sphkit._threads.run with ``cost`` (cumulative work, e.g. list offsets):
+    every item in exactly one chunk, and no chunk carries much more than its
+    share, even when a few items hold most of the work."""
+    from sphkit import _threads
+
+    n = 1000
+    work = np.ones(n, dtype=np.int64)
+    work[100:110] = 5000                 # ten heavy items: 50 000 of 50 990 units
+    cost = np.concatenate([[0], np.cumsum(work)])
+    seen = []
+
+    def kernel(lo, hi):
+        seen.append((lo, hi))
+
+    _threads.run(kernel, n, nthreads=2, chunks_per_thread=4, cost=cost)
+    covered = np.zeros(n, dtype=int)
+    for lo, hi in seen:
+        covered[lo:hi] += 1
+    assert np.all(covered == 1)
+    share = cost[-1] / 8
+    heaviest = max(cost[hi] - cost[lo] for lo, hi in seen)
+    assert heaviest <= share + work.max()
+    # by item count instead, one chunk would hold every heavy item
+    seen.clear()
+    _threads.run(kernel, n, nthreads=2, chunks_per_thread=4)
+    assert max(cost[hi] - cost[lo] for lo, hi in seen) == work[0:125].sum()
+
+
+def test_bit_identical_for_any_thread_count_with_skewed_lists():
+    """A dense clump in a sparse halo (a few particles with hundreds of
+    neighbours): the work-balanced chunks differ with the thread count, the
+    results do not."""
+    import numba
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one core: nothing to compare")
+    rng = np.random.default_rng(77)
+    print("seed 77")
+    n = 4000
+    x = np.concatenate([0.05 * rng.normal(size=(3000, 3)), rng.uniform(-1, 1, size=(n - 3000, 3))])
+    p = Particles(x=x, v=0.1 * rng.normal(size=(n, 3)), m=np.full(n, 1.0 / n),
+                  u=np.ones(n), h=np.full(n, 0.05))
+    out = []
+    for k in (1, numba.config.NUMBA_NUM_THREADS):
+        set_threads(k)
+        try:
+            sim, got = evaluate(p.copy(), "compiled")
+            assert len(sim._engine.lists) > 50_000       # threaded, not serial
+            out.append(got)
+        finally:
+            set_threads(None)
+    counts = np.diff(sim._engine.lists.offsets)
+    print(f"list lengths {counts.min()} .. {counts.max()}")
+    assert counts.max() > 10 * np.median(counts)
+    for key in ("a", "dudt", "rho", "h", "vsig"):
+        np.testing.assert_array_equal(out[0][key], out[1][key])
 
 
 def test_lists_are_reused_within_the_skin_and_rebuilt_beyond_it():

@@ -246,7 +246,7 @@ class CompiledEngine:
                 run(mod.density_adaptive, n, xs, ms, h0, L.offsets, L.nbr, L.R, disp, self.per,
                     self.L, float(s.eta), float(s.tol), int(s.max_iter), float(s.h_min),
                     float(s.h_max), h_out, rho, drho, active, overflow, zeta_s,
-                    nthreads=self._nthreads())
+                    nthreads=self._nthreads(), cost=L.offsets)
                 if not overflow.any():
                     break
                 # some h outgrew its list: widen those radii and solve again from there
@@ -271,7 +271,8 @@ class CompiledEngine:
                 z1 = np.empty(n) if fuse else None
                 run(mod.density_adaptive, n, xs, ms, h_out, L.offsets, L.nbr, L.R, 0.0,
                     self.per, self.L, float(s.eta), float(s.tol), 0, float(s.h_min),
-                    float(s.h_max), h1, r1, d1, a1, o1, z1, nthreads=self._nthreads())
+                    float(s.h_max), h1, r1, d1, a1, o1, z1, nthreads=self._nthreads(),
+                    cost=L.offsets)
                 rho[out], drho[out], active[out] = r1[out], d1[out], True
                 if fuse:
                     zeta_s[out] = z1[out]
@@ -285,7 +286,7 @@ class CompiledEngine:
         else:
             rho = np.empty(n)
             run(mod.density_constant, n, xs, ms, hs, self.lists.offsets, self.lists.nbr,
-                self.per, self.L, rho, nthreads=self._nthreads())
+                self.per, self.L, rho, nthreads=self._nthreads(), cost=self.lists.offsets)
             omega = None
             failed_s = np.zeros(0, dtype=np.int64)
         self._s = {"xs": xs, "ms": ms, "hs": hs, "rho": rho, "omega": omega,
@@ -316,7 +317,7 @@ class CompiledEngine:
             if zeta is None:
                 zeta = np.empty(n)
                 run(mod.softening_zeta, n, s["xs"], s["ms"], s["hs"], s["rho"], L.offsets,
-                    L.nbr, self.per, self.L, zeta, nthreads=nt)
+                    L.nbr, self.per, self.L, zeta, nthreads=nt, cost=L.offsets)
         Q = np.empty((n, mod._NQ))
         run(mod.pair_factors, n, s["xs"], vs, s["ms"], ps, s["rho"], cs, omega, zeta, s["hs"],
             self.adaptive, Q, nthreads=nt)
@@ -325,7 +326,8 @@ class CompiledEngine:
         vsig = np.empty(n)
         nn = np.empty(n, dtype=np.int64)
         run(mod.forces, n, Q, float(G) if G is not None else 0.0, self.adaptive,
-            zeta.shape[0] == n, L.offsets, L.nbr, self.per, self.L, a, du, vsig, nn, nthreads=nt)
+            zeta.shape[0] == n, L.offsets, L.nbr, self.per, self.L, a, du, vsig, nn, nthreads=nt,
+            cost=L.offsets)
         un = self._unsort
         return un(a), un(du), un(vsig), int(nn.sum()) // 2
 

@@ -427,15 +427,16 @@ def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None,
     else:
         kern, head = k.leaf_pass, (xs,)
 
-    def search(offs, out, fill):
+    def search(offs, out, fill, cost=None):
         run(kern, nleaf, *head, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offs, out,
-            counts, fill, nthreads=nthreads)
+            counts, fill, nthreads=nthreads, cost=cost)
 
     if guess is not None and guess.shape[0] == n:
         cap = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(guess, out=cap[1:])
         room = np.empty(int(cap[-1]), dtype=np.int32)
-        search(cap, room, True)
+        # the previous counts also balance the threads' work (by leaf)
+        search(cap, room, True, cost=cap[np.minimum(np.arange(nleaf + 1) * leaf_size, n)])
         if np.all(counts <= guess):
             np.cumsum(counts, out=offsets[1:])
             nbr = np.empty(int(offsets[-1]), dtype=np.int32)

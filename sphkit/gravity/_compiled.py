@@ -68,39 +68,53 @@ def pair_gravity_select(r2, hi, ihi, hj, ihj):
 def direct_sum(xs, ms, hs):
     """Per unit G: acceleration (N, 3) and potential (N,) over all pairs j != i.
 
-    Gathered per target with the symmetrised softening (mean of the two
-    particles' kernels), so each pair force is the same number seen from
-    either side: momentum and angular momentum are conserved to round-off.
-    Results do not depend on the thread count.
+    Each pair is evaluated once, with the symmetrised softening (the mean of
+    the two particles' kernels), and its force added to one particle and
+    subtracted from the other: momentum and angular momentum are conserved
+    to round-off, at half the cost of summing every pair from both sides.
 
-    Each target sums over every particle with :func:`candidate_sum` (the
-    tree's softened candidates use the same): every pair as Newtonian with
-    the softened ones (r < 2 max(h_i, h_j), the self-pair among them) masked
-    to zero and flagged, then the flagged pairs, gathered first into
-    contiguous buffers, with the branch-free :func:`pair_gravity_select`. On the default collision's 1200 particles
-    (8 % of the pairs softened), one thread, measured in one process while
-    another job loaded the machine: 9.0-10.5 ms against 19.6-20.5 ms for
-    one loop that branches per pair (same results to 3e-15); gathering
-    by the flags instead of computing the distances again saved a third. Threaded over blocks of targets
-    (:func:`sphkit._threads.run`).
+    The particles are cut into ``nb`` blocks of :func:`_tile_size`; a task
+    is one pair of blocks ``I <= J`` (:func:`_direct_tiles`). Within a tile,
+    each target's row runs in two loops that vectorise: every partner as
+    Newtonian, those within 2 max(h_i, h_j) masked to zero and flagged, and
+    the partners' shares stored per column; then the flagged (softened)
+    ones with the branch-free :func:`pair_gravity_select`. A task writes its
+    two blocks' partial sums into its own slots of ``P`` (one slot per
+    block and particle), and every particle's slots are added in block
+    order afterwards: the result is one fixed sequence of operations, the
+    same for any thread count. Threaded over tiles (:func:`sphkit._threads.run`).
     """
     from .._threads import run
     n = ms.shape[0]
     hs = np.asarray(hs, dtype=float)
-    S = np.empty((7, n))            # x, y, z, m, h, 1/h, (2h)^2: candidate_sum's rows
+    S = np.empty((7, n))            # x, y, z, m, h, 1/h, (2h)^2
     S[0:3] = xs.T
     S[3] = ms
     S[4] = hs
     S[5] = 1.0 / hs
     S[6] = 4.0 * hs * hs
-    acc = np.empty((n, 3))
-    pot = np.empty(n)
-    run(_direct_blocks, (n + _BLOCK - 1) // _BLOCK, S, np.arange(n), acc, pot)
-    return acc, pot
+    B = _tile_size(n)
+    nb = (n + B - 1) // B
+    TI, TJ = np.triu_indices(nb)
+    # the big off-diagonal tiles first, so that the threads finish together
+    order = np.argsort(TI == TJ, kind="stable")
+    TI, TJ = TI[order].astype(np.int64), TJ[order].astype(np.int64)
+    P = np.empty((nb, 4, n))        # P[J, :, i]: the share of block J in particle i
+    run(_direct_tiles, TI.size, S, TI, TJ, B, P)
+    tot = P.sum(axis=0) if nb > 1 else P[0]
+    return np.ascontiguousarray(tot[:3].T), np.ascontiguousarray(tot[3])
 
 
-#: targets per task of the direct sum: its buffers are allocated once per block
-_BLOCK = 64
+def _tile_size(n):
+    """Particles per block of the direct sum, a function of N alone (the block
+    sums' order must not depend on the thread count): 256 (a tile's data stays
+    in L1 and its rows are long enough to vectorise well: 3.8 against 5.3 ns
+    per pair with 64, measured at N = 1200), fewer for small N, so that there
+    are at least 6 blocks (21 tiles) to share among threads, and more for
+    large N, so that the partial sums ``P`` hold at most 32 blocks (1 kB per
+    particle)."""
+    b = max(64, min(256, -(-n // 6)), -(-n // 32))
+    return -(-b // 8) * 8
 
 
 @_inline
@@ -113,8 +127,8 @@ def candidate_sum(xi, yi, zi, hi, ihi, i, S, ids, ns, near, buf):
     loops that the compiler vectorises: every candidate as Newtonian, those
     within 2 max(h_i, h_j) masked to zero and flagged; then the flagged ones,
     gathered into ``buf``, with the branch-free :func:`pair_gravity_select`.
-    The one evaluation of the direct sum's pairs and of the tree's softened
-    candidates.
+    The tree walk's evaluation of a group's candidates (the direct sum
+    evaluates each pair once instead, :func:`_direct_tiles`).
     """
     h2i = 4.0 * hi * hi
     ax = 0.0
@@ -154,21 +168,124 @@ def candidate_sum(xi, yi, zi, hi, ihi, i, S, ids, ns, near, buf):
     return ax, ay, az, ph
 
 
-# reassociation and FMA contraction let the j-sums vectorise; no finite-math
-# assumptions. Each target's sums are still one fixed sequence of operations,
-# so results do not depend on the thread count.
+# reassociation and FMA contraction let the sums vectorise; no finite-math
+# assumptions. Each particle's sums are still one fixed sequence of
+# operations, so results do not depend on the thread count.
 @numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FASTMATH))
-def _direct_blocks(S, ids, acc, pot, b0, b1):
-    """The targets of blocks ``b0:b1`` of :func:`direct_sum`: every particle a candidate."""
+def _direct_tiles(S, TI, TJ, B, P, t0, t1):
+    """Tiles ``t0:t1`` of :func:`direct_sum`: the pairs between blocks ``TI[t]``
+    and ``TJ[t]`` (``i < j`` within a diagonal tile), each evaluated once."""
     n = S.shape[1]
-    block = _BLOCK
-    for b in range(b0, b1):
-        buf = np.empty((6, n))       # softened partners of one target
-        near = np.empty(n, dtype=np.uint8)
-        for i in range(b * block, min(n, (b + 1) * block)):
-            ax, ay, az, ph = candidate_sum(S[0, i], S[1, i], S[2, i], S[4, i], S[5, i], i, S,
-                                           ids, n, near, buf)
-            acc[i, 0] = ax
-            acc[i, 1] = ay
-            acc[i, 2] = az
-            pot[i] = ph
+    cx = np.empty(B)                 # the column particles' shares
+    cy = np.empty(B)
+    cz = np.empty(B)
+    cp = np.empty(B)
+    near = np.empty(B, dtype=np.uint8)
+    idx = np.empty(B + 1, dtype=np.int64)
+    sx = np.empty(B)                 # the softened pairs' terms of one row
+    sy = np.empty(B)
+    sz = np.empty(B)
+    sp = np.empty(B)
+    buf = np.empty((6, B))           # their partners' x, y, z, m, h, 1/h
+    for t in range(t0, t1):
+        bi = TI[t]
+        bj = TJ[t]
+        i0 = bi * B
+        i1 = min(n, i0 + B)
+        j0 = bj * B
+        j1 = min(n, j0 + B)
+        diag = bi == bj
+        uj0 = np.uint64(j0)
+        for k in range(j1 - j0):
+            cx[k] = 0.0
+            cy[k] = 0.0
+            cz[k] = 0.0
+            cp[k] = 0.0
+        for i in range(i0, i1):
+            xi = S[0, i]
+            yi = S[1, i]
+            zi = S[2, i]
+            mi = S[3, i]
+            hi = S[4, i]
+            ihi = S[5, i]
+            h2i = S[6, i]
+            a = i + 1 if diag else j0
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            ph = 0.0
+            nn = 0
+            # unsigned indices: no negative-index wrap-around, so the loop vectorises
+            for k in range(np.uint64(a - j0), np.uint64(j1 - j0)):
+                j = k + uj0
+                dx = xi - S[0, j]
+                dy = yi - S[1, j]
+                dz = zi - S[2, j]
+                r2 = dx * dx + dy * dy + dz * dz
+                far = r2 >= max(h2i, S[6, j])
+                near[k] = 0 if far else 1
+                nn += 0 if far else 1
+                inv_r = 1.0 / math.sqrt(r2 if far else 1.0)
+                w = inv_r if far else 0.0
+                c3 = w * inv_r * inv_r
+                mj = S[3, j]
+                ax -= mj * c3 * dx
+                ay -= mj * c3 * dy
+                az -= mj * c3 * dz
+                ph -= mj * w
+                cx[k] += mi * c3 * dx
+                cy[k] += mi * c3 * dy
+                cz[k] += mi * c3 * dz
+                cp[k] -= mi * w
+            # the softened partners, gathered without a branch
+            nc = 0
+            if nn > 0:
+                for k in range(np.uint64(a - j0), np.uint64(j1 - j0)):
+                    idx[nc] = k
+                    nc += near[k]
+            # their pair terms in a loop without stores to the columns (it
+            # vectorises), then the columns' shares
+            for q in range(nc):
+                j = idx[q] + j0
+                for c in range(6):
+                    buf[c, q] = S[c, j]
+            for q in range(nc):
+                dx = xi - buf[0, q]
+                dy = yi - buf[1, q]
+                dz = zi - buf[2, q]
+                fr, phi = pair_gravity_select(dx * dx + dy * dy + dz * dz, hi, ihi,
+                                              buf[4, q], buf[5, q])
+                sx[q] = fr * dx
+                sy[q] = fr * dy
+                sz[q] = fr * dz
+                sp[q] = phi
+                mj = buf[3, q]
+                ax -= mj * sx[q]
+                ay -= mj * sy[q]
+                az -= mj * sz[q]
+                ph += mj * phi
+            for q in range(nc):
+                k = idx[q]
+                cx[k] += mi * sx[q]
+                cy[k] += mi * sy[q]
+                cz[k] += mi * sz[q]
+                cp[k] += mi * sp[q]
+            if diag:
+                # rows before i have already put their shares in i's column
+                k = i - i0
+                P[bi, 0, i] = ax + cx[k]
+                P[bi, 1, i] = ay + cy[k]
+                P[bi, 2, i] = az + cz[k]
+                P[bi, 3, i] = ph + cp[k]
+            else:
+                P[bj, 0, i] = ax
+                P[bj, 1, i] = ay
+                P[bj, 2, i] = az
+                P[bj, 3, i] = ph
+        if not diag:
+            for j in range(j0, j1):
+                k = j - j0
+                P[bi, 0, j] = cx[k]
+                P[bi, 1, j] = cy[k]
+                P[bi, 2, j] = cz[k]
+                P[bi, 3, j] = cp[k]

@@ -80,10 +80,13 @@ class DirectGravity(Gravity):
 
     **Engines.** ``engine="compiled"`` (the default ``"auto"`` where numba
     is installed) runs :func:`sphkit.gravity._compiled.direct_sum`: the same
-    sum gathered per target in a threaded numba loop, about 2-4 ns per pair
-    on this project's 2-core machine, with the same symmetric pair forces
-    (momentum and angular momentum conserved to round-off) and results that
-    do not depend on the thread count. ``engine="numpy"`` is the chunked
+    sum in a threaded numba loop over tiles of particle blocks, each pair
+    evaluated once and its force added to one particle and subtracted from
+    the other: momentum and angular momentum are conserved to round-off,
+    and results do not depend on the thread count. About 4-5 ns per pair on
+    one core of this project's 2-core machine, 8-12 ns where a sixth of the
+    pairs are softened (the default collision late in the run).
+    ``engine="numpy"`` is the chunked
     array version below, the reference.
 
     Parameters
