@@ -7,7 +7,10 @@ with ``nogil=True`` whose last two arguments are an index range
 on a pool of Python threads, which run it in parallel because it releases
 the GIL. Each item (a particle, a leaf, a group) writes only its own
 outputs, so the results do not depend on the number of threads or on the
-chunks.
+chunks. The engine's passes cut their chunks by work (the neighbour
+lists' lengths), not by particle count: in a collision's debris a few
+particles with a thousand neighbours each would otherwise land in one
+chunk, and the other thread would wait.
 
 Why not numba's ``parallel=True`` (``prange``): compiling a parallel loop
 costs several times more than compiling the same loop serially, and the

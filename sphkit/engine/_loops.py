@@ -108,21 +108,16 @@ def _longest(offsets, i0, i1):
     return most
 
 
-def _gather(xs, ms, offsets, nbr, per, L, i, Ri, rb, mb):
-    """Distances r_ij and masses m_j of particle i's partners closer than ``Ri``
-    into ``rb``, ``mb``; returns their count. Computed once per particle,
-    however many sums its Newton solve takes. With ``Ri`` = R_i, i's search
-    radius, it drops the entries that only j's larger radius put in the list:
-    they lie beyond K_SUPPORT h_i for every h the solve may reach (a later
-    step would overflow first). Written without a branch (the slot advances
-    by the test)."""
+def _gather(xs, ms, offsets, nbr, per, L, i, rb, mb):
+    """Distances r_ij and masses m_j of particle i's list into ``rb``, ``mb``
+    (their count is the list's length): computed once per particle, however
+    many sums its Newton solve takes."""
     n = np.uint64(0)
     for kk in range(np.uint64(offsets[i]), np.uint64(offsets[i + 1])):
         j = np.uint64(nbr[kk])
-        r = math.sqrt(_r2(xs, i, j, per, L))
-        rb[n] = r
+        rb[n] = math.sqrt(_r2(xs, i, j, per, L))
         mb[n] = ms[j]
-        n += np.uint64(r < Ri)
+        n += np.uint64(1)
     return n
 
 
@@ -187,7 +182,7 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
     rb = np.empty(most)
     mb = np.empty(most)
     for i in range(i0, i1):
-        nk = _gather(xs, ms, offsets, nbr, per, L, i, R[i], rb, mb)
+        nk = _gather(xs, ms, offsets, nbr, per, L, i, rb, mb)
         hh = min(max(h0[i], h_min), h_max)
         lo = h_min
         hi = h_max
@@ -262,8 +257,7 @@ def softening_zeta(xs, ms, hs, rho, offsets, nbr, per, L, zeta_out, i0, i1):
     mb = np.empty(most)
     for i in range(i0, i1):
         hi = hs[i]
-        # every entry (no radius), so that entry k is nbr[offsets[i] + k]
-        nk = _gather(xs, ms, offsets, nbr, per, L, i, math.inf, rb, mb)
+        nk = _gather(xs, ms, offsets, nbr, per, L, i, rb, mb)
         for k in range(nk):
             if not rb[k] < K_SUPPORT * max(hi, hs[nbr[offsets[i] + k]]):
                 rb[k] = 2.0 * hi
@@ -318,18 +312,13 @@ def pair_factors(xs, vs, ms, p, rho, c, omega, zeta, hs, adaptive, Q, i0, i1):
 _NB = 13
 
 
-def _gather_pairs(Q, offsets, nbr, per, L, i, adaptive, B):
-    """Particle i's interacting partners into the columns of ``B``: dx, dy, dz
-    (x_i - x_j, minimum image), r^2, v_ij . x_ij, and h, 1/h, the
-    kernel-gradient normalisation, A, Z, c, rho, m of j (rows 0-12; rows DIM
-    to 2 unused below 3D); returns their count. A list entry beyond the
-    pair's reach (the skin's, a quarter of the list or more) takes no column:
-    the slot advances by the same test as :func:`_pair_terms`' (same numbers
-    from either side), without a branch. Indexed unsigned (no negative-index
-    wrap-around in the loads)."""
+def _gather_pairs(Q, offsets, nbr, per, L, i, B):
+    """Particle i's list into the columns of ``B``: dx, dy, dz (x_i - x_j, minimum
+    image), r^2, v_ij . x_ij, and h, 1/h, the kernel-gradient normalisation, A,
+    Z, c, rho, m of j (rows 0-12; rows DIM to 2 unused below 3D); returns the count.
+    Indexed unsigned (no negative-index wrap-around in the loads)."""
     n = np.uint64(0)
     ui = np.uint64(i)
-    hi = Q[ui, _QH]
     for kk in range(np.uint64(offsets[i]), np.uint64(offsets[i + 1])):
         j = np.uint64(nbr[kk])
         r2 = 0.0
@@ -345,12 +334,7 @@ def _gather_pairs(Q, offsets, nbr, per, L, i, adaptive, B):
         B[4, n] = vr
         for q in range(_QH, _QM + 1):
             B[q - 1, n] = Q[j, q]
-        hj = Q[j, _QH]
-        if adaptive:
-            reach = K_SUPPORT * max(hi, hj)
-        else:
-            reach = K_SUPPORT * (0.5 * (hi + hj))
-        n += np.uint64(r2 < reach * reach)
+        n += np.uint64(1)
     return n
 
 
@@ -447,7 +431,7 @@ def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_
     T = np.empty((4, most))
     acc = np.zeros(3)
     for i in range(i0, i1):
-        nk = _gather_pairs(Q, offsets, nbr, per, L, i, adaptive, B)
+        nk = _gather_pairs(Q, offsets, nbr, per, L, i, B)
         _pair_terms(B, nk, Q[i, _QH], Q[i, _QIH], Q[i, _QGN], Q[i, _QA], Q[i, _QZ], Q[i, _QC],
                     Q[i, _QRHO], G, adaptive, with_zeta, T)
         du, vsp, nn = _reduce_pairs(B, T, nk, acc)
