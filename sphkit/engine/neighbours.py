@@ -18,14 +18,17 @@ Method
    :math:`r_{ij} < \max(R_i, R_j)`, the symmetric criterion that lets
    either particle of a pair see the other (grad-h schemes need it; the
    constant-h pair-mean criterion is a subset).
-4. In an open 3D box (planets, every self-gravitating scene) the particle
-   tests merge consecutive candidate leaves into runs of particles, on
-   positions split by axis, indexed unsigned: numba then drops the
-   negative-index wrap-around and the test loop vectorises (1.2 against
-   15 ns per tested particle, measured on this project's 2-core VM); the
-   hits are written without a branch (:func:`_fill_run`). Periodic boxes
-   and 1D/2D use the general loop; both give the same lists, in the same
-   order.
+4. In an open 3D box (planets, every self-gravitating scene) each leaf
+   copies the particles of its candidate leaves once into contiguous
+   buffers (positions split by axis, radii, indices), and each of its
+   particles tests all of them in one loop that vectorises, indexed
+   unsigned (no negative-index wrap-around), then keeps the hits in a loop
+   without a branch (:func:`_leaf_pass_open3`). It tests more particles than
+   a per-particle cut by leaf boxes would (1442 against 518 per particle
+   for a 10^5 lattice sphere), each for less: the same build time at 10^5,
+   0.77-0.83 of it on the default collision's late state, measured in one
+   process against that cut, with the same lists. Periodic boxes and 1D/2D
+   use the general loop; both give the same lists, in the same order.
 
 The result is a compact per-particle list (CSR: ``offsets`` of length N + 1
 and ``nbr`` in int32), memory O(N x neighbours), nothing per pair in
@@ -196,100 +199,74 @@ def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
             counts[i] = c
 
 
-def _count_run(x0, x1, x2, Ri, X, Y, Z, R, a, b):
-    """Particles ``j`` in ``[a, b)`` with ``r_ij < max(R_i, R_j)`` (self included).
-
-    ``a`` and ``b`` are unsigned: indexing by an unsigned ``j`` needs no
-    negative-index wrap-around, so the loop compiles to contiguous vector
-    loads (12x faster than with signed indices, measured).
-    """
-    c = 0
-    for j in range(a, b):
-        d0 = x0 - X[j]
-        d1 = x1 - Y[j]
-        d2 = x2 - Z[j]
-        Rij = max(Ri, R[j])
-        if d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij:
-            c += 1
-    return c
-
-
-def _fill_run(x0, x1, x2, Ri, X, Y, Z, R, a, b, i, buf, c, room, flag):
-    """Append the neighbours in ``[a, b)`` to ``buf``; returns the new count.
-
-    Two loops without a branch: the test of every ``j`` into ``flag`` (vector
-    loads, as :func:`_count_run`), then the compaction, which writes every
-    ``j`` at the next free slot and advances it only for a neighbour (once
-    ``room`` are found, the writes go to the spare slot ``buf[room]``). 2x
-    faster than one loop that stores under a branch (measured, 3.2 against
-    6.2 ns per tested particle).
-    """
-    m = b - a
-    for t in range(m):
-        j = a + t
-        d0 = x0 - X[j]
-        d1 = x1 - Y[j]
-        d2 = x2 - Z[j]
-        Rij = max(Ri, R[j])
-        flag[t] = (d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij) & (j != i)
-    for t in range(m):
-        buf[min(c, room)] = a + t
-        c += flag[t]
-    return c
-
-
 def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
                      counts, fill, leaf0, leaf1):
-    """:func:`_leaf_pass` for an open 3D box, on positions split by axis (``X``,
-    ``Y``, ``Z``): each particle tests the candidate leaves within its reach, the
-    consecutive ones merged into one run of particles."""
+    """:func:`_leaf_pass` for an open 3D box: each leaf copies the particles of
+    its candidate leaves once into contiguous buffers, and each of its
+    particles tests all of them in one loop that vectorises, then keeps the
+    hits in a second loop without a branch."""
     n = X.shape[0]
-    buf = np.empty(256, dtype=np.int32)
-    flag = np.empty(n, dtype=np.uint8)
+    cap = 1024
+    CX = np.empty(cap)
+    CY = np.empty(cap)
+    CZ = np.empty(cap)
+    CR = np.empty(cap)
+    CI = np.empty(cap, dtype=np.int32)
+    flag = np.empty(cap, dtype=np.uint8)
+    hits = np.empty(cap + 1, dtype=np.int32)
     for leaf in range(leaf0, leaf1):
         cand = _candidates(leaf, lo, hi, rmax, nl2, per, L, True)
-        nc = cand.shape[0]
+        m = 0
+        for ci in range(cand.shape[0]):
+            m += min(n, (cand[ci] + 1) * leaf_size) - cand[ci] * leaf_size
+        if m > cap:
+            cap = 2 * m
+            CX = np.empty(cap)
+            CY = np.empty(cap)
+            CZ = np.empty(cap)
+            CR = np.empty(cap)
+            CI = np.empty(cap, dtype=np.int32)
+            flag = np.empty(cap, dtype=np.uint8)
+            hits = np.empty(cap + 1, dtype=np.int32)
+        q = 0
+        for ci in range(cand.shape[0]):
+            for j in range(cand[ci] * leaf_size, min(n, (cand[ci] + 1) * leaf_size)):
+                CX[q] = X[j]
+                CY[q] = Y[j]
+                CZ[q] = Z[j]
+                CR[q] = R[j]
+                CI[q] = j
+                q += 1
+        um = np.uint64(m)
         for i in range(leaf * leaf_size, min(n, (leaf + 1) * leaf_size)):
             x0 = X[i]
             x1 = Y[i]
             x2 = Z[i]
             Ri = R[i]
-            ui = np.uint64(i)
             room = offsets[i + 1] - offsets[i] if fill else 0
-            if room + 1 > buf.shape[0]:
-                buf = np.empty(2 * (room + 1), dtype=np.int32)
             c = 0
-            a = np.uint64(0)
-            b = np.uint64(0)
-            for ci in range(nc + 1):
-                if ci < nc:
-                    node = nl2 + cand[ci]
-                    reach = max(Ri, rmax[node])
-                    g0 = max(lo[node, 0] - x0, x0 - hi[node, 0], 0.0)
-                    g1 = max(lo[node, 1] - x1, x1 - hi[node, 1], 0.0)
-                    g2 = max(lo[node, 2] - x2, x2 - hi[node, 2], 0.0)
-                    if not g0 * g0 + g1 * g1 + g2 * g2 < reach * reach:
-                        continue
-                    if np.uint64(cand[ci] * leaf_size) == b and b > a:
-                        b = np.uint64(min(n, cand[ci] * leaf_size + leaf_size))
-                        continue
-                # a run of consecutive leaves ends: test its particles
-                if b > a:
-                    if room > 0:
-                        c = _fill_run(x0, x1, x2, Ri, X, Y, Z, R, a, b, ui, buf, c, room, flag)
-                    else:
-                        c += _count_run(x0, x1, x2, Ri, X, Y, Z, R, a, b)
-                if ci < nc:
-                    a = np.uint64(cand[ci] * leaf_size)
-                    b = np.uint64(min(n, cand[ci] * leaf_size + leaf_size))
             if room > 0:
+                for t in range(um):
+                    d0 = x0 - CX[t]
+                    d1 = x1 - CY[t]
+                    d2 = x2 - CZ[t]
+                    Rij = max(Ri, CR[t])
+                    flag[t] = (d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij) & (CI[t] != i)
+                for t in range(um):
+                    hits[c] = CI[t]
+                    c += flag[t]
                 pos = offsets[i]
                 for k in range(min(c, room)):
-                    nbr[pos + k] = buf[k]
-                counts[i] = c
+                    nbr[pos + k] = hits[k]
             else:
-                # the count includes the particle itself (r = 0 < R_i)
-                counts[i] = c - 1
+                for t in range(um):
+                    d0 = x0 - CX[t]
+                    d1 = x1 - CY[t]
+                    d2 = x2 - CZ[t]
+                    Rij = max(Ri, CR[t])
+                    c += d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij
+                c -= 1                      # the particle itself (r = 0 < R_i)
+            counts[i] = c
 
 
 def _compact(cap_offsets, nbr_cap, offsets, nbr):
@@ -330,11 +307,9 @@ def _compiled():
 
         thr = numba.njit(cache=True, nogil=True)
         ser = numba.njit(cache=True)
-        global _gap, _candidates, _count_run, _fill_run
+        global _gap, _candidates
         _gap = ser(_gap)
         _candidates = ser(_candidates)
-        _count_run = ser(_count_run)
-        _fill_run = ser(_fill_run)
         # only the search itself is threaded (sphkit._threads, over leaf
         # ranges): the O(N) helpers run serially, which costs milliseconds at
         # 10^6 particles

@@ -145,11 +145,13 @@ class Gravity(abc.ABC):
 #: sum. The direct sum is exact and conserves momentum and angular momentum to
 #: round-off, the tree only to its force error, so ``auto`` keeps the sum while
 #: it costs at most about twice the tree. Measured on the compiled versions
-#: (threaded direct sum against the threaded group-walk tree at theta = 0.6,
-#: n = 1 polytrope, 2-core machine; ``python benchmarks/bench_gravity.py
-#: --sizes 1000 2000 3000 5000 10000``): 6.0 against 4.5 ms at N = 1000, 20.4
-#: against 11.5 ms at 2000 (1.8x), 50 against 22 ms at 3000 (2.3x); equal cost
-#: at N ~ 700-800.
+#: (the threaded direct sum, each pair once over block tiles, against the
+#: threaded group-walk tree at theta = 0.6, n = 1 polytrope, 2-core machine;
+#: ``python benchmarks/bench_gravity.py --sizes 1000 2000 3000 5000 10000``,
+#: 2026-12-17, a slow hour): 8.4 against 12.2 ms at N = 1000, 16.3 against
+#: 17.1 ms at 2000, 50 against 47 ms at 3000, 299 against 111 ms at 10^4;
+#: fitted equal cost at N ~ 2200 (it was ~1900 when the sum took every pair
+#: from both sides).
 DIRECT_BELOW = 2000
 
 
