@@ -111,31 +111,12 @@ def test_gravity_gradh_fused_in_the_force_loop_agrees():
     assert np.max(np.abs(ref["a"] - off["a"])) > 1e-3 * np.max(np.abs(ref["a"]))
 
 
-def test_compiled_direct_gravity_equals_numpy_and_conserves():
-    from sphkit.gravity import DirectGravity
-
-    rng = np.random.default_rng(5)
-    print("seed 5")
-    n = 1500
-    x = rng.normal(size=(n, 3))
-    m = rng.random(n) + 0.5
-    h = 0.05 + 0.2 * rng.random(n)
-    a0, p0 = DirectGravity(engine="numpy").accelerations(x, m, h)
-    a1, p1 = DirectGravity(engine="compiled").accelerations(x, m, h)
-    assert np.max(np.abs(a1 - a0)) / np.max(np.abs(a0)) < RTOL
-    assert np.max(np.abs(p1 - p0)) / np.max(np.abs(p0)) < RTOL
-    f = m[:, None] * a1
-    assert np.linalg.norm(f.sum(axis=0)) / np.abs(f).sum() < 1e-15
-    torque = np.cross(x, f)
-    assert np.linalg.norm(torque.sum(axis=0)) / np.abs(torque).sum() < 1e-15
-
-
-@pytest.mark.parametrize("n", [2, 5, 70, 513, 8300])
-def test_compiled_direct_gravity_tiles_cover_every_pair_once(n):
+@pytest.mark.parametrize("n", [2, 5, 70, 513, 1500, 8300])
+def test_compiled_direct_gravity_equals_numpy_and_conserves(n):
     """The tiled direct sum (each pair once, shares added in block order) at
     sizes below one block, at a ragged last block and with more than 32
     blocks' worth of particles (larger blocks): equal to the numpy sum, and
-    momentum conserved to round-off."""
+    momentum and angular momentum conserved to round-off."""
     from sphkit.gravity import DirectGravity
     from sphkit.gravity._compiled import _tile_size
 
@@ -150,6 +131,8 @@ def test_compiled_direct_gravity_tiles_cover_every_pair_once(n):
     assert np.max(np.abs(p1 - p0)) / np.max(np.abs(p0)) < RTOL
     f = m[:, None] * a1
     assert np.linalg.norm(f.sum(axis=0)) / np.abs(f).sum() < 1e-15
+    torque = np.cross(x, f)
+    assert np.linalg.norm(torque.sum(axis=0)) / np.abs(torque).sum() < 1e-15
 
 
 def test_momentum_and_energy_rate_to_round_off():

@@ -199,6 +199,13 @@ def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
             counts[i] = c
 
 
+def _buffers(cap):
+    """Work space of :func:`_leaf_pass_open3` for ``cap`` candidates: their x, y,
+    z and R (rows of ``C``), their indices, the test's flags and the hits."""
+    return (np.empty((4, cap)), np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.uint8),
+            np.empty(cap + 1, dtype=np.int32))
+
+
 def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
                      counts, fill, leaf0, leaf1):
     """:func:`_leaf_pass` for an open 3D box: each leaf copies the particles of
@@ -207,13 +214,7 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
     hits in a second loop without a branch."""
     n = X.shape[0]
     cap = 1024
-    CX = np.empty(cap)
-    CY = np.empty(cap)
-    CZ = np.empty(cap)
-    CR = np.empty(cap)
-    CI = np.empty(cap, dtype=np.int32)
-    flag = np.empty(cap, dtype=np.uint8)
-    hits = np.empty(cap + 1, dtype=np.int32)
+    C, CI, flag, hits = _buffers(cap)
     for leaf in range(leaf0, leaf1):
         cand = _candidates(leaf, lo, hi, rmax, nl2, per, L, True)
         m = 0
@@ -221,20 +222,14 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
             m += min(n, (cand[ci] + 1) * leaf_size) - cand[ci] * leaf_size
         if m > cap:
             cap = 2 * m
-            CX = np.empty(cap)
-            CY = np.empty(cap)
-            CZ = np.empty(cap)
-            CR = np.empty(cap)
-            CI = np.empty(cap, dtype=np.int32)
-            flag = np.empty(cap, dtype=np.uint8)
-            hits = np.empty(cap + 1, dtype=np.int32)
+            C, CI, flag, hits = _buffers(cap)
         q = 0
         for ci in range(cand.shape[0]):
             for j in range(cand[ci] * leaf_size, min(n, (cand[ci] + 1) * leaf_size)):
-                CX[q] = X[j]
-                CY[q] = Y[j]
-                CZ[q] = Z[j]
-                CR[q] = R[j]
+                C[0, q] = X[j]
+                C[1, q] = Y[j]
+                C[2, q] = Z[j]
+                C[3, q] = R[j]
                 CI[q] = j
                 q += 1
         um = np.uint64(m)
@@ -247,10 +242,10 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
             c = 0
             if room > 0:
                 for t in range(um):
-                    d0 = x0 - CX[t]
-                    d1 = x1 - CY[t]
-                    d2 = x2 - CZ[t]
-                    Rij = max(Ri, CR[t])
+                    d0 = x0 - C[0, t]
+                    d1 = x1 - C[1, t]
+                    d2 = x2 - C[2, t]
+                    Rij = max(Ri, C[3, t])
                     flag[t] = (d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij) & (CI[t] != i)
                 for t in range(um):
                     hits[c] = CI[t]
@@ -260,10 +255,10 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
                     nbr[pos + k] = hits[k]
             else:
                 for t in range(um):
-                    d0 = x0 - CX[t]
-                    d1 = x1 - CY[t]
-                    d2 = x2 - CZ[t]
-                    Rij = max(Ri, CR[t])
+                    d0 = x0 - C[0, t]
+                    d1 = x1 - C[1, t]
+                    d2 = x2 - C[2, t]
+                    Rij = max(Ri, C[3, t])
                     c += d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij
                 c -= 1                      # the particle itself (r = 0 < R_i)
             counts[i] = c
@@ -307,9 +302,10 @@ def _compiled():
 
         thr = numba.njit(cache=True, nogil=True)
         ser = numba.njit(cache=True)
-        global _gap, _candidates
+        global _gap, _candidates, _buffers
         _gap = ser(_gap)
         _candidates = ser(_candidates)
+        _buffers = ser(_buffers)
         # only the search itself is threaded (sphkit._threads, over leaf
         # ranges): the O(N) helpers run serially, which costs milliseconds at
         # 10^6 particles
