@@ -303,8 +303,8 @@ def test_neighbour_lists_on_extreme_sets():
     """The open 3D search against brute force where its buffers hit their
     edges: one particle, fewer than a leaf, all positions equal, a block of
     duplicates, one radius covering everything (among 500, and among 3000,
-    more candidates than the buffers' first size), radii spanning 10^9
-    (seed 3)."""
+    more candidates than the buffers' first size), radii spanning 10^9,
+    radii whose square underflows to zero (seed 3)."""
     from sphkit.engine.neighbours import build_lists, morton_order
 
     rng = np.random.default_rng(3)
@@ -318,6 +318,7 @@ def test_neighbour_lists_on_extreme_sets():
         "duplicates": (x_dup, np.full(300, 0.15)),
         "one covers all": (rng.random((500, 3)), np.r_[np.full(499, 0.05), 10.0]),
         "one covers 3000": (rng.random((3000, 3)), np.r_[np.full(2999, 0.03), 10.0]),
+        "R^2 underflows": (rng.random((50, 3)) * 1e-172, np.full(50, 1e-170)),
         "spread 1e9": (np.r_[rng.random((250, 3)) * 1e-6, rng.random((250, 3)) * 1e3],
                        np.r_[np.full(250, 1e-7), np.full(250, 50.0)]),
     }

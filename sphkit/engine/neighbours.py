@@ -259,8 +259,7 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
                     d1 = x1 - C[1, t]
                     d2 = x2 - C[2, t]
                     Rij = max(Ri, C[3, t])
-                    c += d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij
-                c -= 1                      # the particle itself (r = 0 < R_i)
+                    c += (d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij) & (CI[t] != i)
             counts[i] = c
 
 

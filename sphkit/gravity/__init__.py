@@ -150,8 +150,9 @@ class Gravity(abc.ABC):
 #: ``python benchmarks/bench_gravity.py --sizes 1000 2000 3000 5000 10000``,
 #: 2026-12-17, a slow hour): 8.4 against 12.2 ms at N = 1000, 16.3 against
 #: 17.1 ms at 2000, 50 against 47 ms at 3000, 299 against 111 ms at 10^4;
-#: fitted equal cost at N ~ 2200 (it was ~1900 when the sum took every pair
-#: from both sides).
+#: the script's fitted equal cost N ~ 2180 (its run of the previous sum,
+#: which took every pair from both sides, fitted ~1890 against that run's
+#: tree times).
 DIRECT_BELOW = 2000
 
 

@@ -83,7 +83,7 @@ class DirectGravity(Gravity):
     sum in a threaded numba loop over tiles of particle blocks, each pair
     evaluated once and its force added to one particle and subtracted from
     the other: momentum and angular momentum are conserved to round-off,
-    and results do not depend on the thread count. About 4-5 ns per pair on
+    and results do not depend on the thread count. About 4-6 ns per pair on
     one core of this project's 2-core machine, 8-12 ns where a sixth of the
     pairs are softened (the default collision late in the run).
     ``engine="numpy"`` is the chunked
