@@ -239,14 +239,14 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
             x2 = Z[i]
             Ri = R[i]
             room = offsets[i + 1] - offsets[i] if fill else 0
+            for t in range(um):
+                d0 = x0 - C[0, t]
+                d1 = x1 - C[1, t]
+                d2 = x2 - C[2, t]
+                Rij = max(Ri, C[3, t])
+                flag[t] = (d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij) & (CI[t] != i)
             c = 0
             if room > 0:
-                for t in range(um):
-                    d0 = x0 - C[0, t]
-                    d1 = x1 - C[1, t]
-                    d2 = x2 - C[2, t]
-                    Rij = max(Ri, C[3, t])
-                    flag[t] = (d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij) & (CI[t] != i)
                 for t in range(um):
                     hits[c] = CI[t]
                     c += flag[t]
@@ -255,11 +255,7 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
                     nbr[pos + k] = hits[k]
             else:
                 for t in range(um):
-                    d0 = x0 - C[0, t]
-                    d1 = x1 - C[1, t]
-                    d2 = x2 - C[2, t]
-                    Rij = max(Ri, C[3, t])
-                    c += (d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij) & (CI[t] != i)
+                    c += flag[t]
             counts[i] = c
 
 
