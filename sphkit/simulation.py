@@ -106,6 +106,15 @@ class Simulation:
     gravity_gradh : bool
         With gravity and an adaptive h, add the softening's grad-h terms
         (Price & Monaghan 2007) so that energy is conserved; default True.
+    near_field_in_engine : bool
+        With the compiled engine in 3D, an adaptive h and the library's
+        :class:`~sphkit.gravity.DirectGravity` or
+        :class:`~sphkit.gravity.tree.TreeGravity`, the engine sums the
+        softened near field of gravity (the pairs within 2 max(h_i, h_j)) in
+        its force pass, over its neighbour lists, and the solver only the
+        far field (:func:`sphkit.gravity.splits_near_field`); the same
+        forces to round-off, at less cost. Default True; False leaves all of
+        gravity to the solver.
     forces : sequence of Force
         Extra body forces (:mod:`sphkit.forces`), e.g. velocity damping for
         relaxation. Default none.
@@ -151,6 +160,7 @@ class Simulation:
     smoothing: SmoothingLength = attrs.field(factory=ConstantH,
                                              validator=_check_type(SmoothingLength))
     gravity_gradh: bool = True
+    near_field_in_engine: bool = True
     forces: tuple = attrs.field(default=(), converter=tuple)
     box: Box | None = None
     boundary: object = None
@@ -283,16 +293,27 @@ class Simulation:
         pr = self.eos.pressure(rho, u)
         cs = self.eos.sound_speed(rho, u)
         gradh = grav is not None and dens.omega is not None and self.gravity_gradh
+        near = self._near_split(eng)
+        phi_near = None
         if eng is None:
             f = hydro_forces(self.kernel, dens.pairs, v, p.m, rho, pr, cs, h,
                              self.viscosity, dens.omega)
             a, dudt, vsig, n_pairs = f.a, f.dudt, f.vsig, len(dens.pairs)
         else:
             fused = fuse_soft and dens.omega is not None
-            a, dudt, vsig, n_pairs = eng.forces(v, pr, cs, grav.G if fused else None)
+            out = eng.forces(v, pr, cs, grav.G if fused else None,
+                             G_near=grav.G if near else None)
+            a, dudt, vsig, n_pairs = out[:4]
+            if near:
+                phi_near = out[4]
         phi = None
         if grav is not None:
-            ag, phi = grav.accelerations(x, p.m, h)
+            if near:
+                # the far field here; the engine summed the softened near field
+                ag, phi = grav.accelerations(x, p.m, h, far_only=True)
+                phi += phi_near
+            else:
+                ag, phi = grav.accelerations(x, p.m, h)
             a += ag
             if gradh and (eng is None or not _default_gradh(grav)):
                 pairs = dens.pairs if eng is None else eng.pairs()
@@ -313,6 +334,19 @@ class Simulation:
                             failed=dens.failed, x=x, v=v, m=p.m)
         self._last_current = x is p.x and v is p.v and u is p.u
         return a, dudt
+
+    def _near_split(self, eng) -> bool:
+        """Whether the engine sums gravity's softened near field this evaluation
+        (:attr:`near_field_in_engine`, :func:`sphkit.gravity.splits_near_field`);
+        the run report's engine entry says which."""
+        if eng is None or self.gravity is None:
+            return False
+        from .gravity import splits_near_field
+        ok = bool(self.near_field_in_engine) and eng.near_gravity_ok() \
+            and splits_near_field(self.gravity)
+        if self._engine_note is not None:
+            self._engine_note["gravity_near_field"] = "engine" if ok else "solver"
+        return ok
 
     def _resolve_engine(self):
         """The compiled engine, or None for the numpy path (decided once per Simulation)."""

@@ -580,3 +580,118 @@ def test_thread_pool_survives_fork():
 
 def _evaluate_in_child(p):
     return evaluate(p, "compiled")[1]["a"]
+
+
+# ----------------------------------------------------------------------
+# gravity's softened near field summed by the engine
+# ----------------------------------------------------------------------
+def _clump(n, seed):
+    rng = np.random.default_rng(seed)
+    print(f"clump n={n} seed={seed}")
+    x = rng.normal(size=(n, 3)) * 0.3
+    return Particles(x=x, v=0.1 * rng.normal(size=(n, 3)), m=np.full(n, 1.0 / n) *
+                     (1 + 0.5 * rng.random(n)), u=np.full(n, 0.05), h=np.full(n, 0.08))
+
+
+def _gravity_rhs(p, gravity, near, threads=None):
+    sim = Simulation(particles=p.copy(), kernel=CubicSpline(3), eos=IdealGas(1.4),
+                     viscosity=MonaghanViscosity(), gravity=gravity,
+                     smoothing=AdaptiveH(tol=1e-10), engine="compiled",
+                     near_field_in_engine=near)
+    set_threads(threads)
+    try:
+        a, _ = sim.derivatives(sim.particles.x, sim.particles.v, sim.particles.u, 0.0)
+    finally:
+        set_threads(None)
+    return sim, a.copy(), sim.last.phi.copy()
+
+
+@pytest.mark.parametrize("solver", ["direct", "tree"])
+def test_gravity_near_field_in_the_engine_equals_the_solver(solver):
+    """The engine's softened near field plus the solver's far field (far_only)
+    equals the solver's own sum to round-off, acceleration and potential; with
+    the direct sum momentum and angular momentum stay conserved to round-off."""
+    from sphkit.gravity import DirectGravity
+    from sphkit.gravity.tree import TreeGravity
+
+    p = _clump(1500, 21)
+    g = DirectGravity(engine="compiled") if solver == "direct" else TreeGravity()
+    s0, a0, phi0 = _gravity_rhs(p, g, near=False)
+    s1, a1, phi1 = _gravity_rhs(p, g, near=True)
+    assert s0.describe()["engine"]["gravity_near_field"] == "solver"
+    assert s1.describe()["engine"]["gravity_near_field"] == "engine"
+    err_a = np.max(np.abs(a1 - a0)) / np.max(np.abs(a0))
+    err_p = np.max(np.abs(phi1 - phi0)) / np.max(np.abs(phi0))
+    print(f"  a: {err_a:.2e}, phi: {err_p:.2e}")
+    assert err_a < RTOL and err_p < RTOL
+    # the check can fail: the near field is a large part of the force
+    af, phif = g.accelerations(s1.particles.x, p.m, s1.last.h, far_only=True)
+    ag, phig = g.accelerations(s1.particles.x, p.m, s1.last.h)
+    assert np.max(np.abs(ag - af)) > 0.1 * np.max(np.abs(ag))
+    assert np.max(np.abs(phig - phif)) > 0.1 * np.max(np.abs(phig))
+    if solver == "direct":
+        f = p.m[:, None] * a1
+        assert np.linalg.norm(f.sum(axis=0)) / np.abs(f).sum() < 1e-15
+        torque = np.cross(s1.particles.x, f)
+        assert np.linalg.norm(torque.sum(axis=0)) / np.abs(torque).sum() < 1e-15
+
+
+def test_gravity_near_field_in_the_engine_bit_identical_for_any_thread_count():
+    import numba
+    from sphkit.gravity import DirectGravity
+    from sphkit.gravity.tree import TreeGravity
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one core: nothing to compare")
+    p = _clump(3000, 22)
+    for g in (DirectGravity(engine="compiled"), TreeGravity()):
+        _, a1, phi1 = _gravity_rhs(p, g, near=True, threads=1)
+        _, a2, phi2 = _gravity_rhs(p, g, near=True, threads=numba.config.NUMBA_NUM_THREADS)
+        np.testing.assert_array_equal(a1, a2)
+        np.testing.assert_array_equal(phi1, phi2)
+
+
+def test_far_weight_shares_a_pair_between_the_fields_without_a_jump():
+    """0 below (1 - BAND) T, 1 from T on, and a few ulps of r^2 (the two loops'
+    different roundings) move a pair's share by at most a few ulps / BAND."""
+    from sphkit.gravity.softening import BAND, far_weight
+
+    T = 4.0 * 0.0731 ** 2
+    k = 1.0 / (BAND * T)
+    assert far_weight(0.0, T, k) == 0.0
+    assert far_weight(T * (1 - 1.01 * BAND), T, k) == 0.0
+    assert far_weight(T, T, k) == 1.0 and far_weight(2 * T, T, k) == 1.0
+    assert abs(far_weight(T * (1 - 0.5 * BAND), T, k) - 0.5) < 1e-9
+    r2 = T * (1 - 0.5 * BAND)
+    for ulps in (1, 4):
+        moved = np.nextafter(r2, np.inf)
+        for _ in range(ulps - 1):
+            moved = np.nextafter(moved, np.inf)
+        step = abs(far_weight(moved, T, k) - far_weight(r2, T, k))
+        assert step <= 2 * ulps * np.spacing(T) / (BAND * T), step
+    # and the pair's terms at the edges of the band agree to O(BAND^2)
+    from sphkit.gravity.softening import pair_softening
+    r = math.sqrt(T * (1 - BAND))
+    f_soft, p_soft = pair_softening(r, math.sqrt(T) / 2)
+    assert abs(f_soft * r ** 3 - 1.0) < 1e-9 and abs(-p_soft * r - 1.0) < 1e-9
+
+
+def test_a_gravity_subclass_with_its_own_sum_keeps_its_near_field():
+    """A solver that overrides accelerations is called as it is (no far_only):
+    the engine then adds no near field, so nothing is counted twice."""
+    from sphkit.gravity import DirectGravity, splits_near_field
+
+    class Halved(DirectGravity):
+        def accelerations(self, x, m, h):
+            a, phi = super().accelerations(x, m, h)
+            return 0.5 * a, 0.5 * phi
+
+    p = _clump(600, 23)
+    assert splits_near_field(DirectGravity(engine="compiled"))
+    assert not splits_near_field(Halved(engine="compiled"))
+    assert not splits_near_field(DirectGravity(engine="numpy"))
+    s, a_h, phi_h = _gravity_rhs(p, Halved(engine="compiled", G=2.0), near=True)
+    assert s.describe()["engine"]["gravity_near_field"] == "solver"
+    _, a_1, phi_1 = _gravity_rhs(p, DirectGravity(engine="compiled"), near=True)
+    # G = 2 halved is G = 1, except for the softening's grad-h term (2 G zeta)
+    assert np.max(np.abs(phi_h - phi_1)) / np.max(np.abs(phi_1)) < RTOL

@@ -11,8 +11,11 @@ numpy reference path (:mod:`sphkit.neighbours`, :mod:`sphkit.hydro`,
   :class:`~sphkit.smoothing.AdaptiveH`, or the constant-h sum), which with
   self-gravity also sums the softening's grad-h factor zeta at the solved h;
 - **forces**: pressure and viscous accelerations, du/dt, the signal speed
-  and, with self-gravity and an adaptive h, the softening's grad-h term, in
-  one pass per particle;
+  and, with self-gravity and an adaptive h, the softening's grad-h term and
+  (in 3D, open boundaries) gravity's softened near field, the pairs within
+  2 max(h_i, h_j), which the lists hold (the gravity solver then sums the
+  far field alone; :func:`sphkit.gravity.splits_near_field`), in one pass
+  per particle;
 - **threads**: the loops are compiled ``nogil`` over index ranges and run
   on a pool of threads (:mod:`sphkit._threads`). Every particle's sums run
   over its own list in a fixed order, so results are bit-identical for any
@@ -296,10 +299,14 @@ class CompiledEngine:
         return DensityResult(un(rho), un(hs), None if omega is None else un(omega), None,
                              failed)
 
-    def forces(self, v, p, c, G=None):
+    def forces(self, v, p, c, G=None, G_near=None):
         """``(a, dudt, vsig, n_pairs)`` in original order, after :meth:`density`.
 
         ``G`` (not None) adds the softening's grad-h term of self-gravity.
+        ``G_near`` (not None; 3D, adaptive h, a kernel whose support covers
+        the softening's 2h): adds the softened near field of self-gravity
+        with that constant (see :func:`sphkit.gravity.splits_near_field`) and
+        returns its potential per unit mass as a fifth element.
         """
         mod = self.mod
         s = self._s
@@ -325,11 +332,30 @@ class CompiledEngine:
         du = np.empty(n)
         vsig = np.empty(n)
         nn = np.empty(n, dtype=np.int64)
+        phi = None
+        if G_near is not None:
+            if not self.near_gravity_ok():
+                raise ParameterError("the engine sums the near field of gravity only in 3D, "
+                                     "with an adaptive h, open boundaries and a kernel "
+                                     "support of at least 2h")
+            phi = np.empty(n)
+            if G is not None and float(G) != float(G_near):
+                raise ParameterError(f"G = {G!r} and G_near = {G_near!r}; expected one constant")
+            G = G_near
         run(mod.forces, n, Q, float(G) if G is not None else 0.0, self.adaptive,
-            zeta.shape[0] == n, L.offsets, L.nbr, self.per, self.L, a, du, vsig, nn, nthreads=nt,
-            cost=L.offsets)
+            zeta.shape[0] == n, L.offsets, L.nbr, self.per, self.L, a, du, vsig, nn, phi,
+            nthreads=nt, cost=L.offsets)
         un = self._unsort
-        return un(a), un(du), un(vsig), int(nn.sum()) // 2
+        if phi is None:
+            return un(a), un(du), un(vsig), int(nn.sum()) // 2
+        return un(a), un(du), un(vsig), int(nn.sum()) // 2, un(phi)
+
+    def near_gravity_ok(self) -> bool:
+        """Whether :meth:`forces` can sum the softened near field of gravity:
+        3D, adaptive h (lists within K_SUPPORT max(h_i, h_j)), no periodic
+        axis, and a kernel support of at least the softening's 2h."""
+        return (self.kernel.dim == 3 and self.adaptive and not self.per.any()
+                and float(self.kernel.support) >= 2.0)
 
     def pairs(self):
         """The interacting pairs (i < j, original indices) as :class:`sphkit.neighbours.Pairs`.

@@ -79,7 +79,8 @@ def visc_pi(vr, r2, h_ij, rho_ij, c_ij):
     return pi, vsig
 
 
-from sphkit.gravity.softening import _inner, _outer  # noqa: E402 (gravity scenes only)
+from sphkit.gravity.softening import (  # noqa: E402 (gravity scenes only)
+    BAND, _inner, _outer, _softened, far_weight, pair_gravity_select)
 # </components>
 
 
@@ -338,9 +339,15 @@ def _gather_pairs(Q, offsets, nbr, per, L, i, B):
     return n
 
 
-def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, T):
+def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, G_near, T):
     """Each gathered pair's force factor m_j F / r, du/dt term, signal speed and
     whether it interacts (rows 0-3 of ``T``; zero where it does not).
+
+    ``G_near`` (a float, not None): also the softened near field of
+    self-gravity, each pair's :func:`pair_gravity_select` times its near
+    share ``1 - far_weight`` (within 2 max(h_i, h_j); the gravity solver sums
+    the far shares), added to the force factor, and its potential in row 4.
+    With None, numba prunes the branch before compiling.
 
     One element per pair and no reduction, compiled without fast-math, so
     that each pair term is the same floating-point number from either side
@@ -379,6 +386,14 @@ def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, T
             F += 0.5 * G * (Zi * gi + B[9, k] * gj)
         mj = B[12, k]
         T[0, k] = mj * F * ir if inside else 0.0
+        if G_near is not None:
+            ihj = B[6, k]
+            # T = (2 max(h_i, h_j))^2, and 1 / (BAND T) without a division
+            Tg = max(4.0 * hi * hi, 4.0 * hj * hj)
+            wn = 1.0 - far_weight(r2, Tg, (0.25 / BAND) * min(ihi * ihi, ihj * ihj))
+            fr, phi = pair_gravity_select(r2, hi, ihi, hj, ihj)
+            T[0, k] += G_near * mj * wn * fr
+            T[4, k] = mj * wn * phi
         T[1, k] = mj * (Ai * gi + 0.5 * visc * g) * (vr * ir) if inside else 0.0
         T[2, k] = vsp if inside else 0.0
         T[3, k] = 1.0 if inside else 0.0
@@ -414,8 +429,16 @@ def _reduce_pairs(B, T, nk, acc):
     return du, vs, nn
 
 
+def _sum_row(T, row, nk):
+    """The sum of ``T[row, :nk]`` (compiled with reassociation: it vectorises)."""
+    s = 0.0
+    for k in range(np.uint64(nk)):
+        s += T[row, k]
+    return s
+
+
 def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_out, nn_out,
-           i0, i1):
+           phi_out, i0, i1):
     """Pressure, viscous (and softening grad-h) accelerations, du/dt, signal speed.
 
     ``Q``: the particle table of :func:`pair_factors`. ``adaptive``: grad-h
@@ -425,15 +448,25 @@ def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_
     its list: a gather of the partners' numbers into contiguous rows
     (:func:`_gather_pairs`), the pair terms (:func:`_pair_terms`) and their
     sums (:func:`_reduce_pairs`); the last two vectorise.
+
+    ``phi_out`` (an array, not None; 3D, adaptive h): also the softened near
+    field of self-gravity with constant ``G`` (:func:`_pair_terms`), into the
+    accelerations, and its potential per unit mass into ``phi_out``; the
+    gravity solver adds the far field. With None, numba prunes it.
     """
     most = _longest(offsets, i0, i1)
     B = np.empty((_NB, most))
-    T = np.empty((4, most))
+    T = np.empty((5, most))
     acc = np.zeros(3)
     for i in range(i0, i1):
         nk = _gather_pairs(Q, offsets, nbr, per, L, i, B)
-        _pair_terms(B, nk, Q[i, _QH], Q[i, _QIH], Q[i, _QGN], Q[i, _QA], Q[i, _QZ], Q[i, _QC],
-                    Q[i, _QRHO], G, adaptive, with_zeta, T)
+        if phi_out is None:
+            _pair_terms(B, nk, Q[i, _QH], Q[i, _QIH], Q[i, _QGN], Q[i, _QA], Q[i, _QZ],
+                        Q[i, _QC], Q[i, _QRHO], G, adaptive, with_zeta, None, T)
+        else:
+            _pair_terms(B, nk, Q[i, _QH], Q[i, _QIH], Q[i, _QGN], Q[i, _QA], Q[i, _QZ],
+                        Q[i, _QC], Q[i, _QRHO], G, adaptive, with_zeta, G, T)
+            phi_out[i] = G * _sum_row(T, 4, nk)
         du, vsp, nn = _reduce_pairs(B, T, nk, acc)
         for k in range(DIM):
             a_out[i, k] = acc[k]
@@ -447,7 +480,7 @@ COMPILE = (("_r2", False), ("_self_sums", False), ("_longest", False), ("_gather
            ("_sums_r", False), ("dw_dr", False), ("_zeta_r", False),
            ("density_adaptive", True), ("density_constant", True), ("softening_zeta", True),
            ("pair_factors", True), ("_gather_pairs", False), ("_pair_terms", False),
-           ("_reduce_pairs", False), ("forces", True))
+           ("_reduce_pairs", False), ("_sum_row", False), ("forces", True))
 
 #: functions compiled with reassociation and FMA contraction (so that their
 #: sums over a list vectorise), no finite-math assumptions. Each particle's
@@ -455,4 +488,5 @@ COMPILE = (("_r2", False), ("_self_sums", False), ("_longest", False), ("_gather
 #: on the thread count.
 FASTMATH = {"_sums_r": ("nsz", "arcp", "contract", "reassoc"),
             "_zeta_r": ("nsz", "arcp", "contract", "reassoc"),
-            "_reduce_pairs": ("nsz", "contract", "reassoc")}
+            "_reduce_pairs": ("nsz", "contract", "reassoc"),
+            "_sum_row": ("nsz", "contract", "reassoc")}

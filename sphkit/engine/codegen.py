@@ -222,6 +222,10 @@ def _component_block(kernel, viscosity) -> str:
     return "\n\n\n".join(parts)
 
 
+#: the softening's scalar functions that every generated module carries
+_SOFTENING = ("_inner", "_outer", "_softened", "pair_gravity_select", "far_weight")
+
+
 def _softening_source() -> str:
     """The softening's scalar functions, read from sphkit/gravity/softening.py as text.
 
@@ -233,9 +237,13 @@ def _softening_source() -> str:
     path = Path(__file__).resolve().parents[1] / "gravity" / "softening.py"
     src = path.read_text()
     tree = ast.parse(src)
-    want = ("_inner", "_outer")
-    found = {n.name: ast.get_source_segment(src, n) for n in tree.body
-             if isinstance(n, ast.FunctionDef) and n.name in want}
+    want = ("BAND",) + _SOFTENING
+    found = {}
+    for n in tree.body:
+        if isinstance(n, ast.FunctionDef) and n.name in want:
+            found[n.name] = ast.get_source_segment(src, n)
+        elif isinstance(n, ast.Assign) and any(getattr(t, "id", None) in want for t in n.targets):
+            found[n.targets[0].id] = ast.get_source_segment(src, n)
     return "\n\n\n".join(found[n] for n in want)
 
 
@@ -260,7 +268,10 @@ def generate(kernel, viscosity=None):
     names = [n for n in _defined_functions(block)]
     footer = ["", "", "# ---- compilation (generated) ----", "import numba as _numba"]
     for n in names:
-        footer.append(f"{n} = _numba.njit(cache=True, error_model='numpy')({n})")
+        # the softening's helpers are inlined into the loops that call them
+        # (left to LLVM, the near field's loop would keep calls and not vectorise)
+        inline = ", inline='always'" if n in _SOFTENING else ""
+        footer.append(f"{n} = _numba.njit(cache=True, error_model='numpy'{inline})({n})")
     from . import _loops
     # the threaded loops release the GIL: sphkit._threads runs them on a pool
     for n, threaded in _loops.COMPILE:

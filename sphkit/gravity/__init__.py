@@ -201,3 +201,26 @@ def choose_gravity(n: int, method: str = "auto", G: float = 1.0, theta: float = 
 
 # after Gravity: direct.py subclasses it
 from .direct import DirectGravity  # noqa: E402
+
+
+def splits_near_field(gravity) -> bool:
+    """Whether ``gravity`` can leave its softened near field to the compiled engine.
+
+    True for :class:`DirectGravity` (compiled) and
+    :class:`sphkit.gravity.tree.TreeGravity` as the library defines them:
+    their ``accelerations(..., far_only=True)`` sum the far field alone,
+    each pair's Newtonian term times its far share
+    (:func:`sphkit.gravity.softening.far_weight`), and
+    :class:`~sphkit.Simulation` then has the engine sum the rest (the cubic
+    spline softening of length h, within 2 max(h_i, h_j)) over its
+    neighbour lists, in its force pass. A subclass that overrides
+    ``accelerations`` or ``gradh_correction`` (another softening) does not
+    qualify and is called as it is.
+    """
+    cls = type(gravity)
+    if cls.gradh_correction is not Gravity.gradh_correction:
+        return False
+    if cls.accelerations is DirectGravity.accelerations:
+        return bool(gravity.compiled)
+    tree = __import__("sys").modules.get(__name__ + ".tree")
+    return tree is not None and cls.accelerations is tree.TreeGravity.accelerations

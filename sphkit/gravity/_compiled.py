@@ -15,7 +15,8 @@ import numpy as np
 
 from . import softening as _soft
 
-__all__ = ["pair_softening", "pair_gravity_select", "candidate_sum", "direct_sum", "FASTMATH"]
+__all__ = ["pair_softening", "pair_gravity_select", "far_weight", "candidate_sum",
+           "direct_sum", "FASTMATH"]
 
 #: the fast-math flags of the gravity loops: reassociation and FMA contraction
 #: (so that sums over pairs vectorise), no finite-math assumptions
@@ -23,49 +24,25 @@ FASTMATH = frozenset({"nsz", "arcp", "contract", "afn", "reassoc"})
 
 _jit = numba.njit(cache=True, error_model="numpy")
 _inline = numba.njit(cache=True, error_model="numpy", inline="always")
+
+
+def _here(fn):
+    """``fn`` resolving its globals (the softening's helpers) in this module's
+    compiled namespace instead of the numpy one."""
+    return types.FunctionType(fn.__code__, globals(), fn.__name__)
+
+
 _inner = _inline(_soft._inner)
 _outer = _inline(_soft._outer)
-# the same function, resolving its helpers (_inner, _outer) in this module's
-# compiled namespace instead of the numpy one
-pair_softening = _jit(types.FunctionType(_soft.pair_softening.__code__, globals(),
-                                         "pair_softening"))
+pair_softening = _jit(_here(_soft.pair_softening))
+_softened = _inline(_here(_soft._softened))
+#: ``(f/r, phi)`` of one pair, branch-free (:func:`sphkit.gravity.softening.pair_gravity_select`)
+pair_gravity_select = _inline(_here(_soft.pair_gravity_select))
+#: a pair's share in the far field (:func:`sphkit.gravity.softening.far_weight`)
+far_weight = _inline(_here(_soft.far_weight))
 
 
-@_inline
-def _softened(r, inv_r, h, ih):
-    """``(f/r, phi)`` of :func:`pair_softening` for ``r``, ``1/r``, ``h``, ``1/h``,
-    free of branches and divisions: each piece is evaluated and one selected."""
-    q = r * ih
-    qi = min(q, 1.0)
-    qo = min(max(q, 1.0), 2.0)
-    iq = h * inv_r if q < 2.0 else 0.5
-    fi, pi = _inner(qi)
-    fo, po = _outer(qo, iq if q >= 1.0 else 1.0)
-    f = (fi if q < 1.0 else fo) * (ih * ih * ih)
-    p = (pi if q < 1.0 else po) * ih
-    return (f if q < 2.0 else inv_r * inv_r * inv_r), (p if q < 2.0 else -inv_r)
-
-
-@_inline
-def pair_gravity_select(r2, hi, ihi, hj, ihj):
-    """``(f/r, phi)`` per unit G m_j of one pair, given h and 1/h of both particles.
-
-    Newtonian beyond 2 max(h_i, h_j), else the mean of the two particles'
-    softened kernels (symmetric in i, j). Free of branches: every piece is
-    evaluated and one selected, so that loops over many softened pairs (the
-    direct sum's and the tree's softened lists) vectorise; for a 10^5 tree
-    walk 0.56 s against 0.90 s with a branch per pair, measured. Exactly
-    Newtonian beyond 2 max(h_i, h_j) (the mean of two equal values is that
-    value).
-    """
-    r = math.sqrt(r2)
-    inv_r = 1.0 / r
-    f1, p1 = _softened(r, inv_r, hi, ihi)
-    f2, p2 = _softened(r, inv_r, hj, ihj)
-    return 0.5 * (f1 + f2), 0.5 * (p1 + p2)
-
-
-def direct_sum(xs, ms, hs):
+def direct_sum(xs, ms, hs, far_only=False):
     """Per unit G: acceleration (N, 3) and potential (N,) over all pairs j != i.
 
     Each pair is evaluated once, with the symmetrised softening (the mean of
@@ -73,12 +50,18 @@ def direct_sum(xs, ms, hs):
     subtracted from the other: momentum and angular momentum are conserved
     to round-off, at half the cost of summing every pair from both sides.
 
+    ``far_only``: the far field alone, each pair's Newtonian term weighted by
+    its far share (:func:`sphkit.gravity.softening.far_weight`: 1 beyond
+    2 max(h_i, h_j), 0 well inside it); the compiled engine adds the near
+    field from its neighbour lists.
+
     The particles are cut into ``nb`` blocks of :func:`_tile_size`; a task
     is one pair of blocks ``I <= J`` (:func:`_direct_tiles`). Within a tile,
     each target's row runs in two loops that vectorise: every partner as
-    Newtonian, those within 2 max(h_i, h_j) masked to zero and flagged, and
-    the partners' shares stored per column; then the flagged (softened)
-    ones with the branch-free :func:`pair_gravity_select`. A task writes its
+    Newtonian times its far share, those with a near share flagged, and
+    the partners' shares stored per column; then (unless ``far_only``) the
+    flagged ones, softened with the branch-free :func:`pair_gravity_select`
+    times their near share. A task writes its
     two blocks' partial sums into its own slots of ``P`` (one slot per
     block and particle), and every particle's slots are added in block
     order afterwards: the result is one fixed sequence of operations, the
@@ -86,13 +69,7 @@ def direct_sum(xs, ms, hs):
     """
     from .._threads import run
     n = ms.shape[0]
-    hs = np.asarray(hs, dtype=float)
-    S = np.empty((7, n))            # x, y, z, m, h, 1/h, (2h)^2
-    S[0:3] = xs.T
-    S[3] = ms
-    S[4] = hs
-    S[5] = 1.0 / hs
-    S[6] = 4.0 * hs * hs
+    S = _table(xs, ms, hs)
     B = _tile_size(n)
     nb = (n + B - 1) // B
     TI, TJ = np.triu_indices(nb)
@@ -100,9 +77,24 @@ def direct_sum(xs, ms, hs):
     order = np.argsort(TI == TJ, kind="stable")
     TI, TJ = TI[order].astype(np.int64), TJ[order].astype(np.int64)
     P = np.empty((nb, 4, n))        # P[J, :, i]: the share of block J in particle i
-    run(_direct_tiles, TI.size, S, TI, TJ, B, P)
+    run(_direct_tiles, TI.size, S, TI, TJ, B, bool(far_only), P)
     tot = P.sum(axis=0) if nb > 1 else P[0]
     return np.ascontiguousarray(tot[:3].T), np.ascontiguousarray(tot[3])
+
+
+def _table(xs, ms, hs):
+    """Rows x, y, z, m, h, 1/h, (2h)^2 and 1/(BAND (2h)^2) of the particles
+    (the last gives a pair's ``kinv`` of :func:`far_weight` as the smaller of
+    its two particles', with no division in the loops)."""
+    hs = np.asarray(hs, dtype=float)
+    S = np.empty((8, ms.shape[0]))
+    S[0:3] = np.asarray(xs).T
+    S[3] = ms
+    S[4] = hs
+    S[5] = 1.0 / hs
+    S[6] = 4.0 * hs * hs
+    S[7] = 1.0 / (_soft.BAND * S[6])
+    return S
 
 
 def _tile_size(n):
@@ -118,19 +110,21 @@ def _tile_size(n):
 
 
 @_inline
-def candidate_sum(xi, yi, zi, hi, ihi, i, S, ids, ns, near, buf):
+def candidate_sum(xi, yi, zi, hi, ihi, i, S, ids, ns, near, buf, far_only):
     """``(a_x, a_y, a_z, phi)`` per unit G at target ``i`` from ``ns`` candidates.
 
-    ``S`` (7, >= ns) holds the candidates' x, y, z, m, h, 1/h and (2h)^2 in
-    rows, ``ids`` their particle indices (the target's own entry adds
-    nothing); ``near`` (uint8) and ``buf`` (6, >= ns) are work space. Two
-    loops that the compiler vectorises: every candidate as Newtonian, those
-    within 2 max(h_i, h_j) masked to zero and flagged; then the flagged ones,
-    gathered into ``buf``, with the branch-free :func:`pair_gravity_select`.
+    ``S`` (8, >= ns) holds the candidates' rows of :func:`_table`, ``ids``
+    their particle indices (the target's own entry adds nothing); ``near``
+    (>= ns) and ``buf`` (7, >= ns) are work space. Two loops that the
+    compiler vectorises: every candidate as Newtonian times its far share
+    (:func:`far_weight`), those with a near share flagged; then (unless
+    ``far_only``) the flagged ones, gathered into ``buf``, softened with the
+    branch-free :func:`pair_gravity_select` times their near share.
     The tree walk's evaluation of a group's candidates (the direct sum
     evaluates each pair once instead, :func:`_direct_tiles`).
     """
     h2i = 4.0 * hi * hi
+    ki = 1.0 / (_soft.BAND * h2i)
     ax = 0.0
     ay = 0.0
     az = 0.0
@@ -140,31 +134,35 @@ def candidate_sum(xi, yi, zi, hi, ihi, i, S, ids, ns, near, buf):
         dy = yi - S[1, k]
         dz = zi - S[2, k]
         r2 = dx * dx + dy * dy + dz * dz
-        far = r2 >= max(h2i, S[6, k])
-        near[k] = 0 if far else 1
-        inv_r = 1.0 / math.sqrt(r2 if far else 1.0)
-        mi = (S[3, k] if far else 0.0) * inv_r
+        wf = far_weight(r2, max(h2i, S[6, k]), min(ki, S[7, k]))
+        near[k] = 1.0 - wf
+        inv_r = 1.0 / math.sqrt(r2 if wf > 0.0 else 1.0)
+        mi = S[3, k] * wf * inv_r
         c3 = mi * inv_r * inv_r
         ax -= c3 * dx
         ay -= c3 * dy
         az -= c3 * dz
         ph -= mi
+    if far_only:
+        return ax, ay, az, ph
     nc = 0
     for k in range(ns):
-        if near[k] and ids[k] != i:
+        if near[k] > 0.0 and ids[k] != i:
             for q in range(6):
                 buf[q, nc] = S[q, k]
+            buf[6, nc] = near[k]
             nc += 1
     for k in range(nc):
         dx = xi - buf[0, k]
         dy = yi - buf[1, k]
         dz = zi - buf[2, k]
         fr, phi = pair_gravity_select(dx * dx + dy * dy + dz * dz, hi, ihi, buf[4, k], buf[5, k])
-        fm = buf[3, k] * fr
+        mw = buf[3, k] * buf[6, k]
+        fm = mw * fr
         ax -= fm * dx
         ay -= fm * dy
         az -= fm * dz
-        ph += buf[3, k] * phi
+        ph += mw * phi
     return ax, ay, az, ph
 
 
@@ -172,7 +170,7 @@ def candidate_sum(xi, yi, zi, hi, ihi, i, S, ids, ns, near, buf):
 # assumptions. Each particle's sums are still one fixed sequence of
 # operations, so results do not depend on the thread count.
 @numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FASTMATH))
-def _direct_tiles(S, TI, TJ, B, P, t0, t1):
+def _direct_tiles(S, TI, TJ, B, far_only, P, t0, t1):
     """Tiles ``t0:t1`` of :func:`direct_sum`: the pairs between blocks ``TI[t]``
     and ``TJ[t]`` (``i < j`` within a diagonal tile), each evaluated once."""
     n = S.shape[1]
@@ -180,7 +178,7 @@ def _direct_tiles(S, TI, TJ, B, P, t0, t1):
     cy = np.empty(B)
     cz = np.empty(B)
     cp = np.empty(B)
-    near = np.empty(B, dtype=np.uint8)
+    near = np.empty(B)               # each partner's near share
     idx = np.empty(B + 1, dtype=np.int64)
     sx = np.empty(B)                 # the softened pairs' terms of one row
     sy = np.empty(B)
@@ -209,6 +207,7 @@ def _direct_tiles(S, TI, TJ, B, P, t0, t1):
             hi = S[4, i]
             ihi = S[5, i]
             h2i = S[6, i]
+            ki = S[7, i]
             a = i + 1 if diag else j0
             ax = 0.0
             ay = 0.0
@@ -222,11 +221,11 @@ def _direct_tiles(S, TI, TJ, B, P, t0, t1):
                 dy = yi - S[1, j]
                 dz = zi - S[2, j]
                 r2 = dx * dx + dy * dy + dz * dz
-                far = r2 >= max(h2i, S[6, j])
-                near[k] = 0 if far else 1
-                nn += 0 if far else 1
-                inv_r = 1.0 / math.sqrt(r2 if far else 1.0)
-                w = inv_r if far else 0.0
+                wf = far_weight(r2, max(h2i, S[6, j]), min(ki, S[7, j]))
+                near[k] = 1.0 - wf
+                nn += 0 if wf == 1.0 else 1
+                inv_r = 1.0 / math.sqrt(r2 if wf > 0.0 else 1.0)
+                w = inv_r * wf
                 c3 = w * inv_r * inv_r
                 mj = S[3, j]
                 ax -= mj * c3 * dx
@@ -237,12 +236,12 @@ def _direct_tiles(S, TI, TJ, B, P, t0, t1):
                 cy[k] += mi * c3 * dy
                 cz[k] += mi * c3 * dz
                 cp[k] -= mi * w
-            # the softened partners, gathered without a branch
+            # the partners with a near share, gathered without a branch
             nc = 0
-            if nn > 0:
+            if nn > 0 and not far_only:
                 for k in range(np.uint64(a - j0), np.uint64(j1 - j0)):
                     idx[nc] = k
-                    nc += near[k]
+                    nc += 1 if near[k] > 0.0 else 0
             # their pair terms in a loop without stores to the columns (it
             # vectorises), then the columns' shares
             for q in range(nc):
@@ -255,15 +254,16 @@ def _direct_tiles(S, TI, TJ, B, P, t0, t1):
                 dz = zi - buf[2, q]
                 fr, phi = pair_gravity_select(dx * dx + dy * dy + dz * dz, hi, ihi,
                                               buf[4, q], buf[5, q])
-                sx[q] = fr * dx
-                sy[q] = fr * dy
-                sz[q] = fr * dz
-                sp[q] = phi
+                wn = near[idx[q]]
+                sx[q] = wn * fr * dx
+                sy[q] = wn * fr * dy
+                sz[q] = wn * fr * dz
+                sp[q] = wn * phi
                 mj = buf[3, q]
                 ax -= mj * sx[q]
                 ay -= mj * sy[q]
                 az -= mj * sz[q]
-                ph += mj * phi
+                ph += mj * sp[q]
             for q in range(nc):
                 k = idx[q]
                 cx[k] += mi * sx[q]

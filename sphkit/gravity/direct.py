@@ -6,7 +6,7 @@ import numpy as np
 
 from ..errors import ParameterError, ParticleError, format_indices
 from . import Gravity, _positive_int
-from .softening import _force_over_r_and_potential
+from .softening import BAND, _force_over_r_and_potential
 
 __all__ = ["DirectGravity"]
 
@@ -89,6 +89,14 @@ class DirectGravity(Gravity):
     ``engine="numpy"`` is the chunked
     array version below, the reference.
 
+    **Near field.** In a :class:`~sphkit.Simulation` on the compiled engine
+    (3D, adaptive h) the softened pairs, those within 2 max(h_i, h_j), are
+    summed by the engine over its neighbour lists, and this solver is asked
+    for the far field alone (``far_only=True``; see
+    :func:`sphkit.gravity.splits_near_field`): on the default collision's
+    state at t = 25, 3.1-3.7 ms instead of 7.5-7.9 ms per call (2 threads,
+    medians of 15), while the engine's force pass grows by 0.3-2.2 ms.
+
     Parameters
     ----------
     G : float
@@ -122,15 +130,22 @@ class DirectGravity(Gravity):
             return importlib.util.find_spec("numba") is not None
         return self.engine == "compiled"
 
-    def accelerations(self, x, m, h):
-        """:meth:`Gravity.accelerations` by the direct sum."""
+    def accelerations(self, x, m, h, far_only=False):
+        """:meth:`Gravity.accelerations` by the direct sum.
+
+        ``far_only``: each pair's Newtonian term times its far share
+        (:func:`sphkit.gravity.softening.far_weight`: 1 beyond 2 max(h_i, h_j),
+        0 well inside), without the softened near field, which the compiled
+        engine then sums from its neighbour lists (see
+        :func:`sphkit.gravity.splits_near_field`).
+        """
         x, m, h = _check_inputs(type(self).__name__, x, m, h)
         n = x.shape[0]
         if n < 2:
             return np.zeros((n, 3)), np.zeros(n)
         if self.compiled:
             from ._compiled import direct_sum
-            acc, pot = direct_sum(np.ascontiguousarray(x), m, h)
+            acc, pot = direct_sum(np.ascontiguousarray(x), m, h, far_only=far_only)
             G = float(self.G)
             return G * acc, G * pot
         a = np.zeros((n, 3))
@@ -167,7 +182,16 @@ class DirectGravity(Gravity):
                 np.divide(1.0, fr, out=inv_r)
             np.multiply(inv_r, inv_r, out=fr)
             fr *= inv_r  # f / r = 1 / r^3
-            ii, jj = np.nonzero(soft)
+            if far_only:
+                # the Newtonian terms times their far shares (the self pair has r2 = inf)
+                T = np.maximum(four_h2[s:e, None], four_h2[None, :])
+                wf = np.clip((r2 - T) / (BAND * T) + 1.0, 0.0, 1.0)
+                with np.errstate(invalid="ignore"):   # coincident pairs: inf * 0
+                    fr = np.where(wf > 0, fr * wf, 0.0)
+                    inv_r = np.where(wf > 0, inv_r * wf, 0.0)
+                ii = np.zeros(0, dtype=np.int64)
+            else:
+                ii, jj = np.nonzero(soft)
             if ii.size:
                 r = np.sqrt(r2[ii, jj])
                 f_i, p_i = _force_over_r_and_potential(r, h[s + ii])

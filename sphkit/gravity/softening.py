@@ -1,11 +1,14 @@
 """Cubic-spline softened gravity (Price & Monaghan 2007): force, potential, grad-h terms."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..hydro import pair_sum, pair_sum_vec
 
-__all__ = ["softened_force", "softened_potential", "softening_gradh", "pair_softening"]
+__all__ = ["softened_force", "softened_potential", "softening_gradh", "pair_softening",
+           "pair_gravity_select", "far_weight", "BAND"]
 
 
 def _broadcast(r, h):
@@ -110,6 +113,63 @@ def pair_softening(r, h):
         a, b = _outer(q, 1.0 / q)
         return a / (h * h * h), b / h
     return 1.0 / (r * r * r), -1.0 / r
+
+
+#: relative width, in r^2, of the band below (2 max(h_i, h_j))^2 over which a pair
+#: passes from the near field to the far field (:func:`far_weight`)
+BAND = 2.0 ** -18
+
+
+def far_weight(r2, T, kinv):
+    r"""Share of a pair in the far field: 0 for ``r2 <= T (1 - BAND)``, 1 for
+    ``r2 >= T``, linear between; ``T = max((2 h_i)^2, (2 h_j)^2)`` and
+    ``kinv = 1 / (BAND T)`` (the caller's, so that a loop needs no division).
+
+    A solver that sums only the far field (``far_only=True`` of
+    :meth:`DirectGravity.accelerations` and :meth:`TreeGravity.accelerations`)
+    weighs each pair's Newtonian term by this share, and the compiled engine
+    sums one minus it times the softened term over its neighbour lists. The
+    two loops compute r^2 with different floating-point contractions, so a
+    hard cut at T could count a pair within an ulp of it twice or not at
+    all; across the band the two shares differ by at most a few ulps / BAND
+    (about 1e-10), and the softened and Newtonian terms agree to O(BAND^2)
+    there (the softened force is C1 at q = 2). Every solver uses the same
+    shares when it sums both fields itself, so the split is exact there.
+    """
+    return min(max((r2 - T) * kinv + 1.0, 0.0), 1.0)
+
+
+def _softened(r, inv_r, h, ih):
+    """``(f/r, phi)`` of :func:`pair_softening` for ``r``, ``1/r``, ``h``, ``1/h``,
+    free of branches and divisions: each piece is evaluated and one selected
+    (scalars; the compiled loops' form)."""
+    q = r * ih
+    qi = min(q, 1.0)
+    qo = min(max(q, 1.0), 2.0)
+    iq = h * inv_r if q < 2.0 else 0.5
+    fi, pi = _inner(qi)
+    fo, po = _outer(qo, iq if q >= 1.0 else 1.0)
+    f = (fi if q < 1.0 else fo) * (ih * ih * ih)
+    p = (pi if q < 1.0 else po) * ih
+    return (f if q < 2.0 else inv_r * inv_r * inv_r), (p if q < 2.0 else -inv_r)
+
+
+def pair_gravity_select(r2, hi, ihi, hj, ihj):
+    """``(f/r, phi)`` per unit G m_j of one pair, given h and 1/h of both particles.
+
+    Newtonian beyond 2 max(h_i, h_j), else the mean of the two particles'
+    softened kernels (symmetric in i, j). Free of branches: every piece is
+    evaluated and one selected, so that loops over many softened pairs (the
+    direct sum's, the tree's, the engine's near field) vectorise; for a 10^5
+    tree walk 0.56 s against 0.90 s with a branch per pair, measured. Exactly
+    Newtonian beyond 2 max(h_i, h_j) (the mean of two equal values is that
+    value). Scalars; the compiled loops' form.
+    """
+    r = math.sqrt(r2)
+    inv_r = 1.0 / r
+    f1, p1 = _softened(r, inv_r, hi, ihi)
+    f2, p2 = _softened(r, inv_r, hj, ihj)
+    return 0.5 * (f1 + f2), 0.5 * (p1 + p2)
 
 
 def _force_over_r_and_potential(r, h):

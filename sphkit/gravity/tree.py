@@ -60,6 +60,14 @@ net force vanishes, is 5.4e-3 at the default ``theta = 0.6`` (1.5e-3 at
 the 99th percentile, 2.1e-4 median); 1.7e-3 (5.7e-4) at theta = 0.45 and
 7.2e-3 (2.9e-3) at theta = 0.7.
 
+Near field: with ``far_only=True`` (what :class:`~sphkit.Simulation` asks
+on the compiled engine, :func:`sphkit.gravity.splits_near_field`) the
+softened candidates are summed as Newtonian times their far share
+(:func:`sphkit.gravity.softening.far_weight`) and the softened terms left
+out: the engine adds them from its neighbour lists. At N = 10^5 (lattice
+sphere, theta = 0.6) a call takes 0.56 s instead of 0.73 s (medians of 10,
+alternating, 2 threads), and the engine's force pass 0.04-0.05 s more.
+
 Conservation: multipole forces are not pairwise antisymmetric, so total
 momentum is conserved only to the force error (like every Barnes-Hut code),
 not to round-off as with the direct sum.
@@ -91,6 +99,7 @@ from .._threads import run
 from ..errors import ParameterError
 from . import Gravity, _positive_int
 from .direct import _check_inputs
+from .softening import BAND
 
 __all__ = ["TreeGravity"]
 
@@ -272,8 +281,8 @@ def _moments(xs, ms, links, box, cen, side, theta, node, nd0, nd1):
         node[nd, 17] = qyz
 
 
-def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap, acc, pot,
-          t0, t1):
+def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap, far_only,
+          acc, pot, t0, t1):
     """Tree walk per group of ``group_size`` consecutive (sorted) particles.
 
     ``links`` (n_nodes, 5) holds first child, number of children, first and
@@ -302,9 +311,9 @@ def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap, 
         stack = np.empty(stack_size, dtype=np.int64)
         mp = np.empty((10, cap))     # multipoles: centre, mass, quadrupole
         nw = np.empty((4, cap))      # Newtonian particles: x, m
-        sf = np.empty((7, cap))      # softened candidates: x, m, h, 1/h, (2h)^2
-        sc = np.empty((6, cap))      # those within 2 max(h_i, h_j) of one target
-        near = np.empty(cap, dtype=np.uint8)
+        sf = np.empty((8, cap))      # softened candidates: x, m, h, 1/h, (2h)^2, kinv
+        sc = np.empty((7, cap))      # those within 2 max(h_i, h_j) of one target
+        near = np.empty(cap)
         sj = np.empty(cap, dtype=np.int64)
         for g in range(t * per, min(ng, (t + 1) * per)):
             i0 = g * group_size
@@ -378,6 +387,7 @@ def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap, 
                                 sf[4, ns] = hs[j]
                                 sf[5, ns] = 1.0 / hs[j]
                                 sf[6, ns] = 4.0 * hs[j] * hs[j]
+                                sf[7, ns] = 1.0 / (BAND * sf[6, ns])
                                 sj[ns] = j
                                 ns += 1
                         else:  # no room: put the leaf back and empty the lists first
@@ -431,7 +441,7 @@ def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap, 
                         # softened candidates: Newtonian where they lie beyond
                         # 2 max(h_i, h_j) of this particle, the rest softened
                         cx_, cy_, cz_, cp_ = candidate_sum(xi, yi, zi, hi, ihi, i, sf, sj, ns,
-                                                           near, sc)
+                                                           near, sc, far_only)
                         ax += cx_
                         ay += cy_
                         az += cz_
@@ -561,8 +571,13 @@ class TreeGravity(Gravity):
         x = rng.random((64, 3))
         self.accelerations(x, np.full(64, 1.0 / 64), np.full(64, 0.05))
 
-    def accelerations(self, x, m, h):
-        """:meth:`Gravity.accelerations` by the tree."""
+    def accelerations(self, x, m, h, far_only=False):
+        """:meth:`Gravity.accelerations` by the tree.
+
+        ``far_only``: leave out each softened candidate pair's near share
+        (:func:`sphkit.gravity.softening.far_weight`), which the compiled
+        engine sums from its neighbour lists (:attr:`splits_near_field`).
+        """
         x, m, h = _check_inputs(type(self).__name__, x, m, h)
         n = x.shape[0]
         if n < 2:
@@ -599,7 +614,7 @@ class TreeGravity(Gravity):
         acc = np.zeros((n, 3))
         pot = np.zeros(n)
         run(k.walk, (g0.size + WALK_TASK - 1) // WALK_TASK, xs, ms, hs, links, node, gbox, gs,
-            bool(self.quadrupole), 8 * (LEVELS + 2), 2048, acc, pot)
+            bool(self.quadrupole), 8 * (LEVELS + 2), 2048, bool(far_only), acc, pot)
         G = float(self.G)
         a = np.empty_like(acc)
         a[order] = G * acc
