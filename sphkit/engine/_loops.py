@@ -80,7 +80,7 @@ def visc_pi(vr, r2, h_ij, rho_ij, c_ij):
 
 
 from sphkit.gravity.softening import (  # noqa: E402 (gravity scenes only)
-    BAND, _inner, _outer, _softened, far_weight, pair_gravity_select)
+    BAND, _inner, _outer, far_weight, pair_gravity_select)
 # </components>
 
 
