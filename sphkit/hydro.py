@@ -26,7 +26,8 @@ import numpy as np
 
 from .neighbours import Pairs
 
-__all__ = ["density_sum", "hydro_forces", "pair_sum", "pair_sum_vec", "ForceResult"]
+__all__ = ["density_sum", "hydro_forces", "pair_mean_h", "pair_sum", "pair_sum_vec",
+           "ForceResult"]
 
 
 def pair_sum(n: int, pairs: Pairs, wi, wj=None):
@@ -36,9 +37,16 @@ def pair_sum(n: int, pairs: Pairs, wi, wj=None):
     return out
 
 
+def pair_mean_h(h, pairs: Pairs):
+    """:math:`\bar h_{ij} = (h_i + h_j)/2` of every pair (no gathers when all h are equal)."""
+    if h.size and h[0] == h.min() == h.max():
+        return np.full(len(pairs), float(h[0]))
+    return 0.5 * (h[pairs.i] + h[pairs.j])
+
+
 def density_sum(kernel, pairs: Pairs, m, h):
     r""":math:`\rho_i = m_i W(0, h_i) + \sum_{j\ne i} m_j W(r_{ij}, \bar h_{ij})`."""
-    hij = 0.5 * (h[pairs.i] + h[pairs.j])
+    hij = pair_mean_h(h, pairs)
     w = kernel.w(pairs.r, hij)
     return m * kernel.w0(h) + pair_sum(m.size, pairs, m[pairs.j] * w, m[pairs.i] * w)
 
@@ -86,13 +94,12 @@ def hydro_forces(kernel, pairs: Pairs, v, m, rho, p, c, h, viscosity=None,
     vij = v[i] - v[j]
     vr = np.einsum("pk,pk->p", vij, pairs.dx)
     Pi_ = p / (rho * rho)
+    hij = pair_mean_h(h, pairs)
     if omega is None:
-        hij = 0.5 * (h[i] + h[j])
         g = kernel.dw_dr(r, hij)                         # grad_i W_ij = g e
         gi = gj = g
         Ai, Aj = Pi_[i], Pi_[j]
     else:
-        hij = 0.5 * (h[i] + h[j])
         gi = kernel.dw_dr(r, h[i])
         gj = kernel.dw_dr(r, h[j])
         g = 0.5 * (gi + gj)
@@ -103,14 +110,16 @@ def hydro_forces(kernel, pairs: Pairs, v, m, rho, p, c, h, viscosity=None,
     else:
         visc, vs = 0.0, cij
     # scalar force factor along e:  a_i -= m_j F e,  a_j += m_i F e
-    F = Ai * gi + Aj * gj + visc * g
+    Fi = Ai * gi
+    Fj = Aj * gj
+    half_visc = 0.5 * visc * g
+    F = Fi + Fj + 2.0 * half_visc
     fe = F[:, None] * e
-    a = pair_sum_vec(n, dim, pairs, -m[j][:, None] * fe, m[i][:, None] * fe)
+    mi, mj = m[i], m[j]
+    a = pair_sum_vec(n, dim, pairs, -mj[:, None] * fe, mi[:, None] * fe)
     # v_ij . grad_i W_ij = (v_ij . e) g
     ve = vr / rsafe
-    du_i = m[j] * (Ai * gi + 0.5 * visc * g) * ve
-    du_j = m[i] * (Aj * gj + 0.5 * visc * g) * ve
-    dudt = pair_sum(n, pairs, du_i, du_j)
+    dudt = pair_sum(n, pairs, mj * (Fi + half_visc) * ve, mi * (Fj + half_visc) * ve)
     vsig = c.copy()
     if len(pairs):
         np.maximum.at(vsig, i, vs)

@@ -91,19 +91,30 @@ def _separation(x, i, j, box):
 
 
 def _pairs_sorted_1d(x, reach):
-    """1D pairs with |x_i - x_j| < max(reach_i, reach_j), by a sorted sweep."""
+    """1D pairs with |x_i - x_j| < max(reach_i, reach_j), by a sorted sweep
+    (with a uniform reach, also those within 1e-12 of it in relative terms:
+    the caller's distance test decides)."""
     n = x.size
     order = np.argsort(x, kind="stable")
     xs, rs = x[order], reach[order]
+    k = np.arange(n)
+    uniform = rs[0] == rs.min() == rs.max()
+    if uniform:
+        # one reach for all: the right-looking pass alone finds every pair, with
+        # a margin for the rounding of x + reach (the caller's test decides)
+        rs = rs * (1.0 + 1e-12)
     # right-looking: particle k sees sorted k+1 .. hi_k-1
     hi = np.searchsorted(xs, xs + rs, side="left")
+    cnt_r = hi - k - 1
+    a = np.repeat(k, cnt_r)
+    # entry e of particle k's run is k + 1 + (e - first entry of the run)
+    b = np.arange(a.size) + np.repeat(k + 1 - (np.cumsum(cnt_r) - cnt_r), cnt_r)
+    if uniform:
+        return order[a], order[b]
     # left-looking: particle k is seen by sorted lo_k .. k-1
     lo = np.searchsorted(xs, xs - rs, side="right")
-    cnt_r = hi - np.arange(n) - 1
-    cnt_l = np.arange(n) - lo
-    a = np.repeat(np.arange(n), cnt_r)
-    b = a + 1 + (np.arange(a.size) - np.repeat(np.cumsum(cnt_r) - cnt_r, cnt_r))
-    c = np.repeat(np.arange(n), cnt_l)
+    cnt_l = k - lo
+    c = np.repeat(k, cnt_l)
     d = c - 1 - (np.arange(c.size) - np.repeat(np.cumsum(cnt_l) - cnt_l, cnt_l))
     # (d, c), d < c, found by c looking left; already listed if d saw c (c < hi_d)
     extra = c >= hi[d]
@@ -168,6 +179,13 @@ def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = N
     if dx is None:
         dx = _separation(x, i, j, box)
         r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
-    reach = support * (0.5 * (h[i] + h[j]) if symmetric == "mean" else np.maximum(h[i], h[j]))
+    if hmax == hmin:
+        reach = support * hmax
+    else:
+        reach = support * (0.5 * (h[i] + h[j]) if symmetric == "mean"
+                           else np.maximum(h[i], h[j]))
     keep = r < reach
-    return Pairs(i[keep].astype(np.int64), j[keep].astype(np.int64), dx[keep], r[keep])
+    i, j = i.astype(np.int64, copy=False), j.astype(np.int64, copy=False)
+    if keep.all():
+        return Pairs(i, j, dx, r)
+    return Pairs(i[keep], j[keep], dx[keep], r[keep])

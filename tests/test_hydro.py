@@ -149,8 +149,8 @@ def _assert_same_pairs(pairs, brute, label):
 
 @pytest.mark.parametrize("symmetric", ["mean", "max"])
 @pytest.mark.parametrize("case", [
-    "1d-sweep", "1d-sweep-wide-h", "1d-periodic", "2d-tree", "3d-tree", "3d-wide-h",
-    "2d-periodic", "3d-periodic", "3d-periodic-one-axis",
+    "1d-sweep", "1d-sweep-wide-h", "1d-sweep-uniform-h", "1d-lattice-uniform-h", "1d-periodic",
+    "2d-tree", "3d-tree", "3d-wide-h", "2d-periodic", "3d-periodic", "3d-periodic-one-axis",
 ])
 def test_find_pairs_matches_brute_force(case, symmetric):
     rng = _rng(len(case))
@@ -159,6 +159,17 @@ def test_find_pairs_matches_brute_force(case, symmetric):
     spread = 4.0 if "wide" in case else 1.4     # hmax/hmin beyond 1.5: the per-particle path
     x = rng.uniform(-1.0, 2.0, (n, dim))
     h = 0.6 * (3.0**dim / n)**(1.0 / dim) * rng.uniform(1.0, spread, n)
+    if "uniform" in case:          # one reach: the sweep's right-looking pass alone
+        h = np.full(n, h[0])
+    if "lattice" in case:
+        # x_k = fl(x_{k-3} + 2h): the sum x + reach lands on a particle, whose
+        # distance fl(x_k - x_{k-3}) still rounds below the reach about half the time
+        h = np.full(n, 0.015)
+        x = np.empty(n)
+        x[:3] = -1.0 + rng.uniform(0.0, 0.03, 3)
+        for k in range(3, n):
+            x[k] = x[k - 3] + 2.0 * h[0]
+        x = x[rng.permutation(n), None]
     box = None
     if "periodic" in case:
         per = [True] * dim if "one-axis" not in case else [True] + [False] * (dim - 1)
