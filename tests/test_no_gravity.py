@@ -85,12 +85,21 @@ gravity = None
 if sys.argv[1] == "gravity":
     from sphkit.gravity import DirectGravity
     gravity = DirectGravity(engine="numpy")
+if sys.argv[1] == "near":
+    from sphkit.gravity import DirectGravity
+    gravity = DirectGravity(engine="compiled")
 with event.install_recorder("numba:compile") as rec:
     Simulation(particles=p, kernel=CubicSpline(3), eos=IdealGas(5 / 3),
                viscosity=MonaghanViscosity(), smoothing=AdaptiveH(), gravity=gravity,
                engine="compiled").refresh()
-print(json.dumps(sorted({e.data["dispatcher"].py_func.__name__ for _, e in rec.buffer
-                         if "dispatcher" in e.data})))
+names = set()
+for _, e in rec.buffer:
+    if "dispatcher" in e.data:
+        name = e.data["dispatcher"].py_func.__name__
+        if name == "forces":   # which specialisation: phi_out None or an array
+            name += ":" + str(e.data["args"][-3])
+        names.add(name)
+print(json.dumps(sorted(names)))
 """
 
 
@@ -106,13 +115,20 @@ def compiled_in_fresh_caches(kind: str, tmp_path) -> list:
 
 
 def test_compiled_hydro_scene_compiles_no_softening(tmp_path):
-    """The engine's density pass can sum the softening's grad-h factor; a scene
-    without gravity must not compile that code (numba prunes the branch), while a
-    scene with gravity does (the positive control)."""
-    soft = {"_zeta_r", "_inner", "_outer", "softening_zeta"}
+    """The engine's density pass can sum the softening's grad-h factor, and its
+    force pass gravity's near field; a scene without gravity must not compile
+    that code (numba prunes the branches: the force pass only in its phi_out =
+    None form), while scenes with gravity do (the positive controls). The
+    softening's scalar helpers are inlined, so they compile inside these."""
+    soft = {"_zeta_r", "softening_zeta", "_direct_tiles"}
     hydro = compiled_in_fresh_caches("hydro", tmp_path)
     print("hydro compiles", hydro)
     assert "density_adaptive" in hydro and not soft & set(hydro)
+    assert [n for n in hydro if n.startswith("forces")] == ["forces:none"]
     grav = compiled_in_fresh_caches("gravity", tmp_path)
     print("gravity compiles", grav)
-    assert {"_zeta_r", "_inner", "_outer"} <= set(grav)
+    assert "_zeta_r" in grav
+    near = compiled_in_fresh_caches("near", tmp_path)
+    print("near field in the engine compiles", near)
+    assert {"_zeta_r", "_direct_tiles"} <= set(near)
+    assert [n for n in near if n.startswith("forces")] == ["forces:array(float64, 1d, C)"]
