@@ -136,7 +136,9 @@ class RunReport:
         if eng:
             if eng.get("class") == "compiled":
                 txt = (f"compiled (numba {eng.get('numba')}, {eng.get('threads')} thread"
-                       f"{'s' if eng.get('threads') != 1 else ''})")
+                       f"{'s' if eng.get('threads') != 1 else ''}"
+                       + (f"; gravity's near field in the {eng['gravity_near_field']}"
+                          if eng.get("gravity_near_field") else "") + ")")
             else:
                 txt = f"numpy ({eng.get('reason', '')})"
             lines.insert(2, f"  engine     {txt}")
