@@ -110,6 +110,18 @@ def _tile_size(n):
 
 
 @_inline
+def _far_newton(r2, h2i, ki, h2j, kj):
+    """``(far share, share / r, share / r^3)`` of a pair at separation^2 ``r2``,
+    from both particles' (2h)^2 and 1/(BAND (2h)^2) (rows 6-7 of :func:`_table`):
+    the Newtonian pair terms of the direct sum's tiles and the tree's candidates,
+    zero for a pair wholly in the near field (coincident ones included)."""
+    wf = far_weight(r2, max(h2i, h2j), min(ki, kj))
+    inv_r = 1.0 / math.sqrt(r2 if wf > 0.0 else 1.0)
+    w = inv_r * wf
+    return wf, w, w * inv_r * inv_r
+
+
+@_inline
 def candidate_sum(xi, yi, zi, hi, ihi, i, S, ids, ns, near, buf, far_only):
     """``(a_x, a_y, a_z, phi)`` per unit G at target ``i`` from ``ns`` candidates.
 
@@ -133,16 +145,13 @@ def candidate_sum(xi, yi, zi, hi, ihi, i, S, ids, ns, near, buf, far_only):
         dx = xi - S[0, k]
         dy = yi - S[1, k]
         dz = zi - S[2, k]
-        r2 = dx * dx + dy * dy + dz * dz
-        wf = far_weight(r2, max(h2i, S[6, k]), min(ki, S[7, k]))
+        wf, w, c3 = _far_newton(dx * dx + dy * dy + dz * dz, h2i, ki, S[6, k], S[7, k])
         near[k] = 1.0 - wf
-        inv_r = 1.0 / math.sqrt(r2 if wf > 0.0 else 1.0)
-        mi = S[3, k] * wf * inv_r
-        c3 = mi * inv_r * inv_r
-        ax -= c3 * dx
-        ay -= c3 * dy
-        az -= c3 * dz
-        ph -= mi
+        mk = S[3, k]
+        ax -= mk * c3 * dx
+        ay -= mk * c3 * dy
+        az -= mk * c3 * dz
+        ph -= mk * w
     if far_only:
         return ax, ay, az, ph
     nc = 0
@@ -220,13 +229,9 @@ def _direct_tiles(S, TI, TJ, B, far_only, P, t0, t1):
                 dx = xi - S[0, j]
                 dy = yi - S[1, j]
                 dz = zi - S[2, j]
-                r2 = dx * dx + dy * dy + dz * dz
-                wf = far_weight(r2, max(h2i, S[6, j]), min(ki, S[7, j]))
+                wf, w, c3 = _far_newton(dx * dx + dy * dy + dz * dz, h2i, ki, S[6, j], S[7, j])
                 near[k] = 1.0 - wf
                 nn += 0 if wf == 1.0 else 1
-                inv_r = 1.0 / math.sqrt(r2 if wf > 0.0 else 1.0)
-                w = inv_r * wf
-                c3 = w * inv_r * inv_r
                 mj = S[3, j]
                 ax -= mj * c3 * dx
                 ay -= mj * c3 * dy
