@@ -707,6 +707,6 @@ class Simulation:
         out["forces"] = [desc(f) for f in self.forces]
         if self.boundary is not None:
             out["boundary"] = desc(self.boundary)
-        self._resolve_engine()
+        self._near_split(self._resolve_engine())    # notes where gravity's near field goes
         out["engine"] = dict(self._engine_note)
         return out

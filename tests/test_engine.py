@@ -620,6 +620,10 @@ def test_gravity_near_field_in_the_engine_equals_the_solver(solver):
     s1, a1, phi1 = _gravity_rhs(p, g, near=True)
     assert s0.describe()["engine"]["gravity_near_field"] == "solver"
     assert s1.describe()["engine"]["gravity_near_field"] == "engine"
+    # known before the first evaluation too (the run report is made then)
+    fresh = Simulation(particles=p.copy(), kernel=CubicSpline(3), eos=IdealGas(1.4),
+                       gravity=g, smoothing=AdaptiveH(), engine="compiled")
+    assert fresh.describe()["engine"]["gravity_near_field"] == "engine"
     err_a = np.max(np.abs(a1 - a0)) / np.max(np.abs(a0))
     err_p = np.max(np.abs(phi1 - phi0)) / np.max(np.abs(phi0))
     print(f"  a: {err_a:.2e}, phi: {err_p:.2e}")
