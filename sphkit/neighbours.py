@@ -91,18 +91,17 @@ def _separation(x, i, j, box):
 
 
 def _pairs_sorted_1d(x, reach):
-    """1D pairs with |x_i - x_j| < max(reach_i, reach_j), by a sorted sweep
-    (with a uniform reach, also those within 1e-12 of it in relative terms:
-    the caller's distance test decides)."""
+    """1D pairs with |x_i - x_j| < max(reach_i, reach_j), by a sorted sweep,
+    and some within a few ulps beyond (of the reach and of x): the caller's
+    distance test decides."""
     n = x.size
     order = np.argsort(x, kind="stable")
     xs, rs = x[order], reach[order]
     k = np.arange(n)
     uniform = rs[0] == rs.min() == rs.max()
-    if uniform:
-        # one reach for all: the right-looking pass alone finds every pair, with
-        # a margin for the rounding of x + reach (the caller's test decides)
-        rs = rs * (1.0 + 1e-12)
+    # a margin for the rounding of x +- reach, relative to both (the passes find
+    # a superset; the caller's distance test decides)
+    rs = rs * (1.0 + 1e-12) + 4.0 * np.finfo(float).eps * float(np.abs(xs).max())
     # right-looking: particle k sees sorted k+1 .. hi_k-1
     hi = np.searchsorted(xs, xs + rs, side="left")
     cnt_r = hi - k - 1
@@ -110,6 +109,7 @@ def _pairs_sorted_1d(x, reach):
     # entry e of particle k's run is k + 1 + (e - first entry of the run)
     b = np.arange(a.size) + np.repeat(k + 1 - (np.cumsum(cnt_r) - cnt_r), cnt_r)
     if uniform:
+        # one reach for all: whoever sees k from the left, k sees too
         return order[a], order[b]
     # left-looking: particle k is seen by sorted lo_k .. k-1
     lo = np.searchsorted(xs, xs - rs, side="right")

@@ -113,8 +113,9 @@ class Simulation:
         softened near field of gravity (the pairs within 2 max(h_i, h_j)) in
         its force pass, over its neighbour lists, and the solver only the
         far field (:func:`sphkit.gravity.splits_near_field`); the same
-        forces to round-off, at less cost. Default True; False leaves all of
-        gravity to the solver.
+        forces to round-off (about 1e-10 of one pair's term for a pair within
+        a relative 2^-18 of 2 max(h) in r^2, where the two fields share it),
+        at less cost. Default True; False leaves all of gravity to the solver.
     forces : sequence of Force
         Extra body forces (:mod:`sphkit.forces`), e.g. velocity damping for
         relaxation. Default none.

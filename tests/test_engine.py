@@ -628,6 +628,11 @@ def test_gravity_near_field_in_the_engine_equals_the_solver(solver):
     err_p = np.max(np.abs(phi1 - phi0)) / np.max(np.abs(phi0))
     print(f"  a: {err_a:.2e}, phi: {err_p:.2e}")
     assert err_a < RTOL and err_p < RTOL
+    # and particle by particle, also where the net force is small
+    amag = np.linalg.norm(a0, axis=1)
+    per = np.linalg.norm(a1 - a0, axis=1) / (amag + 1e-6 * amag.max())
+    print(f"  per particle: {per.max():.2e}")
+    assert per.max() < 1e-10
     # the check can fail: the near field is a large part of the force
     af, phif = g.accelerations(s1.particles.x, p.m, s1.last.h, far_only=True)
     ag, phig = g.accelerations(s1.particles.x, p.m, s1.last.h)
@@ -699,3 +704,43 @@ def test_a_gravity_subclass_with_its_own_sum_keeps_its_near_field():
     _, a_1, phi_1 = _gravity_rhs(p, DirectGravity(engine="compiled"), near=True)
     # G = 2 halved is G = 1, except for the softening's grad-h term (2 G zeta)
     assert np.max(np.abs(phi_h - phi_1)) / np.max(np.abs(phi_1)) < RTOL
+
+
+def test_lists_hold_h_raised_to_h_min():
+    """A starting h below AdaptiveH.h_min is raised to it at once; the lists must
+    be searched for the raised h (a first iterate that converges is never checked
+    against them): compiled = numpy, and gravity's near field in the engine =
+    the solver's."""
+    from sphkit.gravity import DirectGravity
+
+    rng = np.random.default_rng(5)
+    print("seed 5")
+    g1 = np.arange(13) * 0.1 + 0.3
+    x = np.stack(np.meshgrid(g1, g1, g1, indexing="ij"), -1).reshape(-1, 3)
+    x = x + 1e-3 * rng.normal(size=x.shape)
+    n = len(x)
+    hh = 0.1 * math.sqrt(3) / 2
+    p = Particles(x=x, v=0.1 * rng.normal(size=(n, 3)), m=np.full(n, 1.0 / n),
+                  u=np.full(n, 0.05), h=np.full(n, 0.05))
+    out = {}
+    for engine in ("numpy", "compiled"):
+        sim = Simulation(particles=p.copy(), kernel=CubicSpline(3), eos=IdealGas(1.4),
+                         viscosity=MonaghanViscosity(), smoothing=AdaptiveH(h_min=hh, h_max=hh),
+                         engine=engine)
+        a, du = sim.derivatives(sim.particles.x, sim.particles.v, sim.particles.u, 0.0)
+        d = sim.last
+        out[engine] = {"a": a.copy(), "dudt": du.copy(), "rho": d.rho.copy(), "h": d.h.copy(),
+                       "vsig": d.vsig.copy(), "n_pairs": d.n_pairs}
+    assert np.all(out["compiled"]["h"] == hh)
+    assert_same(out["numpy"], out["compiled"])
+    g = DirectGravity(engine="compiled")
+    res = []
+    for near in (False, True):
+        sim = Simulation(particles=p.copy(), kernel=CubicSpline(3), eos=IdealGas(1.4),
+                         smoothing=AdaptiveH(h_min=hh, h_max=hh), gravity=g,
+                         engine="compiled", near_field_in_engine=near)
+        a, _ = sim.derivatives(sim.particles.x, sim.particles.v, sim.particles.u, 0.0)
+        res.append((a.copy(), sim.last.phi.copy()))
+    (a0, p0), (a1, p1) = res
+    assert np.max(np.abs(a1 - a0)) / np.max(np.abs(a0)) < RTOL
+    assert np.max(np.abs(p1 - p0)) / np.max(np.abs(p0)) < RTOL

@@ -149,7 +149,8 @@ def _assert_same_pairs(pairs, brute, label):
 
 @pytest.mark.parametrize("symmetric", ["mean", "max"])
 @pytest.mark.parametrize("case", [
-    "1d-sweep", "1d-sweep-wide-h", "1d-sweep-uniform-h", "1d-lattice-uniform-h", "1d-periodic",
+    "1d-sweep", "1d-sweep-wide-h", "1d-sweep-uniform-h", "1d-lattice-uniform-h",
+    "1d-lattice-ulp-h", "1d-lattice-offset", "1d-periodic",
     "2d-tree", "3d-tree", "3d-wide-h", "2d-periodic", "3d-periodic", "3d-periodic-one-axis",
 ])
 def test_find_pairs_matches_brute_force(case, symmetric):
@@ -163,12 +164,17 @@ def test_find_pairs_matches_brute_force(case, symmetric):
         h = np.full(n, h[0])
     if "lattice" in case:
         # x_k = fl(x_{k-3} + 2h): the sum x + reach lands on a particle, whose
-        # distance fl(x_k - x_{k-3}) still rounds below the reach about half the time
-        h = np.full(n, 0.015)
+        # distance fl(x_k - x_{k-3}) still rounds below the reach about half the time;
+        # far from the origin (x ~ 100, reach 2e-3) that rounding is relative to x;
+        # with h one ulp apart the sweep takes both passes
+        h0 = 1e-3 if "offset" in case else 0.015
+        h = np.full(n, h0)
         x = np.empty(n)
-        x[:3] = -1.0 + rng.uniform(0.0, 0.03, 3)
+        x[:3] = (100.0 if "offset" in case else -1.0) + rng.uniform(0.0, 2.0 * h0, 3)
         for k in range(3, n):
-            x[k] = x[k - 3] + 2.0 * h[0]
+            x[k] = x[k - 3] + 2.0 * h0
+        if "ulp" in case:
+            h[::2] = np.nextafter(h0, 1.0)
         x = x[rng.permutation(n), None]
     box = None
     if "periodic" in case:

@@ -228,10 +228,15 @@ class CompiledEngine:
         from ..smoothing import DensityResult
 
         mod = self.mod
-        xs, hs, disp = self._prepare(x, np.asarray(h, dtype=float))
+        s = self.smoothing
+        h = np.asarray(h, dtype=float)
+        if self.adaptive:
+            # the solve starts from h within [h_min, h_max]: the lists must hold
+            # that h (a first iterate that converges is never checked against them)
+            h = np.clip(h, s.h_min, s.h_max)
+        xs, hs, disp = self._prepare(x, h)
         ms = np.ascontiguousarray(m[self.order], dtype=float)
         n = ms.size
-        s = self.smoothing
         sup = float(self.kernel.support)
         zeta_s = None
         if self.adaptive:

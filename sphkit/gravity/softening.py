@@ -133,8 +133,10 @@ def far_weight(r2, T, kinv):
     hard cut at T could count a pair within an ulp of it twice or not at
     all; across the band the two shares differ by at most a few ulps / BAND
     (about 1e-10), and the softened and Newtonian terms agree to O(BAND^2)
-    there (the softened force is C1 at q = 2). Every solver uses the same
-    shares when it sums both fields itself, so the split is exact there.
+    there (the softened force is C1 at q = 2). The compiled solvers use the
+    same shares when they sum both fields themselves, so their split is
+    exact; ``DirectGravity(engine="numpy")`` keeps a hard cut at T, which
+    differs from them by O(BAND^2) of a band pair's term.
     """
     return min(max((r2 - T) * kinv + 1.0, 0.0), 1.0)
 

@@ -576,7 +576,7 @@ class TreeGravity(Gravity):
 
         ``far_only``: leave out each softened candidate pair's near share
         (:func:`sphkit.gravity.softening.far_weight`), which the compiled
-        engine sums from its neighbour lists (:attr:`splits_near_field`).
+        engine sums from its neighbour lists (:func:`sphkit.gravity.splits_near_field`).
         """
         x, m, h = _check_inputs(type(self).__name__, x, m, h)
         n = x.shape[0]
