@@ -152,7 +152,10 @@ class Gravity(abc.ABC):
 #: 17.1 ms at 2000, 50 against 47 ms at 3000, 299 against 111 ms at 10^4;
 #: the script's fitted equal cost N ~ 2180 (its run of the previous sum,
 #: which took every pair from both sides, fitted ~1890 against that run's
-#: tree times).
+#: tree times). With the far shares of the near-field split (2026-12-17,
+#: 03:05) the full sum costs ~10 % more, and the same script fitted ~1880
+#: against ~2170 for the code before it in the next turn; in a simulation
+#: both solvers sum the far field only.
 DIRECT_BELOW = 2000
 
 
