@@ -99,7 +99,6 @@ from .._threads import run
 from ..errors import ParameterError
 from . import Gravity, _positive_int
 from .direct import _check_inputs
-from .softening import BAND
 
 __all__ = ["TreeGravity"]
 
@@ -281,10 +280,13 @@ def _moments(xs, ms, links, box, cen, side, theta, node, nd0, nd1):
         node[nd, 17] = qyz
 
 
-def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap, far_only,
+def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap, far_only,
           acc, pot, t0, t1):
     """Tree walk per group of ``group_size`` consecutive (sorted) particles.
 
+    ``tab`` (N, 8) holds each sorted particle's row of
+    :func:`sphkit.gravity._compiled._table` (x, y, z, m, h, 1/h, (2h)^2,
+    1/(BAND (2h)^2)), copied into the lists as they fill.
     ``links`` (n_nodes, 5) holds first child, number of children, first and
     one-past-last particle, level (:func:`_build`); ``node`` is the packed array of
     :func:`_moments`; ``gbox`` (n_groups, 7) each group's bounding box and
@@ -371,23 +373,15 @@ def _walk(xs, ms, hs, links, node, gbox, group_size, use_quad, stack_size, cap, 
                         j1 = links[nd, 3]
                         if beyond and nn + (j1 - j0) <= cap:
                             for j in range(j0, j1):
-                                nw[0, nn] = xs[j, 0]
-                                nw[1, nn] = xs[j, 1]
-                                nw[2, nn] = xs[j, 2]
-                                nw[3, nn] = ms[j]
+                                for q in range(4):
+                                    nw[q, nn] = tab[j, q]
                                 nn += 1
                             # a monopole may be appended next: keep room for it
                             full = nn == cap
                         elif not beyond and ns + (j1 - j0) <= cap:
                             for j in range(j0, j1):
-                                sf[0, ns] = xs[j, 0]
-                                sf[1, ns] = xs[j, 1]
-                                sf[2, ns] = xs[j, 2]
-                                sf[3, ns] = ms[j]
-                                sf[4, ns] = hs[j]
-                                sf[5, ns] = 1.0 / hs[j]
-                                sf[6, ns] = 4.0 * hs[j] * hs[j]
-                                sf[7, ns] = 1.0 / (BAND * sf[6, ns])
+                                for q in range(8):
+                                    sf[q, ns] = tab[j, q]
                                 sj[ns] = j
                                 ns += 1
                         else:  # no room: put the leaf back and empty the lists first
@@ -475,11 +469,12 @@ def _kernels():
             raise ImportError("TreeGravity needs numba (pip install numba); "
                               "DirectGravity needs nothing beyond numpy") from exc
         global candidate_sum
-        from ._compiled import FASTMATH, candidate_sum
+        from ._compiled import FASTMATH, _table, candidate_sum
         # threaded loops release the GIL and run on sphkit._threads' pool
         thr = numba.njit(cache=True, nogil=True)
         _KERNELS = types.SimpleNamespace(
             keys=numba.njit(cache=True)(_morton_keys),
+            table=_table,
             build=numba.njit(cache=True)(_build),
             extents=thr(_extents),
             moments=thr(_moments),
@@ -613,7 +608,10 @@ class TreeGravity(Gravity):
         run(k.extents, g0.size, xs, hs, g0, np.minimum(g0 + gs, n), gbox)
         acc = np.zeros((n, 3))
         pot = np.zeros(n)
-        run(k.walk, (g0.size + WALK_TASK - 1) // WALK_TASK, xs, ms, hs, links, node, gbox, gs,
+        # each particle's x, m, h, 1/h, (2h)^2, 1/(BAND (2h)^2) in one row (a cache
+        # line), computed once rather than at every copy into a group's lists
+        tab = np.ascontiguousarray(k.table(xs, ms, hs).T)
+        run(k.walk, (g0.size + WALK_TASK - 1) // WALK_TASK, xs, hs, tab, links, node, gbox, gs,
             bool(self.quadrupole), 8 * (LEVELS + 2), 2048, bool(far_only), acc, pot)
         G = float(self.G)
         a = np.empty_like(acc)
