@@ -109,16 +109,21 @@ def _longest(offsets, i0, i1):
     return most
 
 
-def _gather(xs, ms, offsets, nbr, per, L, i, rb, mb):
-    """Distances r_ij and masses m_j of particle i's list into ``rb``, ``mb``
-    (their count is the list's length): computed once per particle, however
-    many sums its Newton solve takes."""
+def _gather(xs, ms, offsets, nbr, per, L, i, rb, mb, rcut):
+    """Distances r_ij < ``rcut`` and masses m_j of particle i's list into ``rb``,
+    ``mb``; returns their count. Computed once per particle, however many sums
+    its Newton solve takes. The density pass passes the list's own radius R_i,
+    which no h of the solve outgrows (K_SUPPORT h + 2 disp <= R_i): the
+    entries beyond it, listed for their partner's larger radius, would add
+    only zeros. Every entry is written and the count advanced by the test,
+    without a branch."""
     n = np.uint64(0)
     for kk in range(np.uint64(offsets[i]), np.uint64(offsets[i + 1])):
         j = np.uint64(nbr[kk])
-        rb[n] = math.sqrt(_r2(xs, i, j, per, L))
+        r = math.sqrt(_r2(xs, i, j, per, L))
+        rb[n] = r
         mb[n] = ms[j]
-        n += np.uint64(1)
+        n += np.uint64(1) if r < rcut else np.uint64(0)
     return n
 
 
@@ -183,7 +188,7 @@ def density_adaptive(xs, ms, h0, offsets, nbr, R, disp, per, L, eta, tol, max_it
     rb = np.empty(most)
     mb = np.empty(most)
     for i in range(i0, i1):
-        nk = _gather(xs, ms, offsets, nbr, per, L, i, rb, mb)
+        nk = _gather(xs, ms, offsets, nbr, per, L, i, rb, mb, R[i])
         hh = min(max(h0[i], h_min), h_max)
         lo = h_min
         hi = h_max
@@ -258,7 +263,7 @@ def softening_zeta(xs, ms, hs, rho, offsets, nbr, per, L, zeta_out, i0, i1):
     mb = np.empty(most)
     for i in range(i0, i1):
         hi = hs[i]
-        nk = _gather(xs, ms, offsets, nbr, per, L, i, rb, mb)
+        nk = _gather(xs, ms, offsets, nbr, per, L, i, rb, mb, math.inf)
         for k in range(nk):
             if not rb[k] < K_SUPPORT * max(hi, hs[nbr[offsets[i] + k]]):
                 rb[k] = 2.0 * hi
@@ -313,13 +318,19 @@ def pair_factors(xs, vs, ms, p, rho, c, omega, zeta, hs, adaptive, Q, i0, i1):
 _NB = 13
 
 
-def _gather_pairs(Q, offsets, nbr, per, L, i, B):
-    """Particle i's list into the columns of ``B``: dx, dy, dz (x_i - x_j, minimum
-    image), r^2, v_ij . x_ij, and h, 1/h, the kernel-gradient normalisation, A,
-    Z, c, rho, m of j (rows 0-12; rows DIM to 2 unused below 3D); returns the count.
-    Indexed unsigned (no negative-index wrap-around in the loads)."""
+def _gather_pairs(Q, offsets, nbr, per, L, i, adaptive, B):
+    """The interacting partners of particle i's list into the columns of ``B``:
+    dx, dy, dz (x_i - x_j, minimum image), r^2, v_ij . x_ij, and h, 1/h, the
+    kernel-gradient normalisation, A, Z, c, rho, m of j (rows 0-12; rows DIM to
+    2 unused below 3D); returns their count. A pair interacts within
+    K_SUPPORT max(h_i, h_j) (``adaptive``) or K_SUPPORT (h_i + h_j)/2, the test
+    of :func:`_pair_terms` (which still applies it): the lists also hold the
+    pairs of their skin, whose terms are zero. Every entry is written and the
+    count advanced by the test, without a branch. Indexed unsigned (no
+    negative-index wrap-around in the loads)."""
     n = np.uint64(0)
     ui = np.uint64(i)
+    hi = Q[ui, _QH]
     for kk in range(np.uint64(offsets[i]), np.uint64(offsets[i + 1])):
         j = np.uint64(nbr[kk])
         r2 = 0.0
@@ -335,7 +346,9 @@ def _gather_pairs(Q, offsets, nbr, per, L, i, B):
         B[4, n] = vr
         for q in range(_QH, _QM + 1):
             B[q - 1, n] = Q[j, q]
-        n += np.uint64(1)
+        hj = Q[j, _QH]
+        reach = K_SUPPORT * (max(hi, hj) if adaptive else 0.5 * (hi + hj))
+        n += np.uint64(1) if r2 < reach * reach else np.uint64(0)
     return n
 
 
@@ -459,7 +472,7 @@ def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_
     T = np.empty((5, most))
     acc = np.zeros(3)
     for i in range(i0, i1):
-        nk = _gather_pairs(Q, offsets, nbr, per, L, i, B)
+        nk = _gather_pairs(Q, offsets, nbr, per, L, i, adaptive, B)
         if phi_out is None:
             _pair_terms(B, nk, Q[i, _QH], Q[i, _QIH], Q[i, _QGN], Q[i, _QA], Q[i, _QZ],
                         Q[i, _QC], Q[i, _QRHO], G, adaptive, with_zeta, None, T)
