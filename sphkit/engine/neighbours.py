@@ -208,23 +208,35 @@ def _buffers(cap):
 
 def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr,
                      counts, fill, leaf0, leaf1):
-    """:func:`_leaf_pass` for an open 3D box: each leaf copies the particles of
-    its candidate leaves once into contiguous buffers, and each of its
-    particles tests all of them in one loop that vectorises, then keeps the
-    hits in a second loop without a branch."""
+    """:func:`_leaf_pass` for an open 3D box, each pair tested once: particle i
+    tests only the partners j > i, and lists them (its upper list, in
+    increasing j; :func:`_merge` then gives each j its lower list by
+    transposition). Each leaf copies the particles of its candidate leaves
+    from itself on (the pairs with a lower leaf were found by that leaf) once
+    into contiguous buffers, its own first, and each of its particles tests
+    those after itself in one loop that vectorises, then keeps the hits in a
+    second loop without a branch. ``offsets``/``counts`` here are those of
+    the upper lists."""
     n = X.shape[0]
     cap = 1024
     C, CI, flag, hits = _buffers(cap)
     for leaf in range(leaf0, leaf1):
         cand = _candidates(leaf, lo, hi, rmax, nl2, per, L, True)
+        s0 = leaf * leaf_size
+        s1 = min(n, s0 + leaf_size)
         m = 0
+        own = False
         for ci in range(cand.shape[0]):
-            m += min(n, (cand[ci] + 1) * leaf_size) - cand[ci] * leaf_size
+            if cand[ci] >= leaf:
+                m += min(n, (cand[ci] + 1) * leaf_size) - cand[ci] * leaf_size
+                own = own or cand[ci] == leaf
         if m > cap:
             cap = 2 * m
             C, CI, flag, hits = _buffers(cap)
         q = 0
         for ci in range(cand.shape[0]):
+            if cand[ci] < leaf:
+                continue
             for j in range(cand[ci] * leaf_size, min(n, (cand[ci] + 1) * leaf_size)):
                 C[0, q] = X[j]
                 C[1, q] = Y[j]
@@ -233,30 +245,62 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
                 CI[q] = j
                 q += 1
         um = np.uint64(m)
-        for i in range(leaf * leaf_size, min(n, (leaf + 1) * leaf_size)):
+        for i in range(s0, s1):
             x0 = X[i]
             x1 = Y[i]
             x2 = Z[i]
             Ri = R[i]
+            # the candidates ascend in j, the own leaf first (candidates come out
+            # in leaf order): those after i are the partners j > i
+            t0 = np.uint64(i - s0 + 1) if own else np.uint64(0)
             room = offsets[i + 1] - offsets[i] if fill else 0
-            for t in range(um):
+            for t in range(t0, um):
                 d0 = x0 - C[0, t]
                 d1 = x1 - C[1, t]
                 d2 = x2 - C[2, t]
                 Rij = max(Ri, C[3, t])
-                flag[t] = (d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij) & (CI[t] != i)
+                flag[t] = d0 * d0 + d1 * d1 + d2 * d2 < Rij * Rij
             c = 0
             if room > 0:
-                for t in range(um):
+                for t in range(t0, um):
                     hits[c] = CI[t]
                     c += flag[t]
                 pos = offsets[i]
                 for k in range(min(c, room)):
                     nbr[pos + k] = hits[k]
             else:
-                for t in range(um):
+                for t in range(t0, um):
                     c += flag[t]
             counts[i] = c
+
+
+def _lower_counts(up_off, up_nbr, up_cnt, low):
+    """``low[j]``: how many particles i < j list j in their upper lists."""
+    n = up_cnt.shape[0]
+    for j in range(n):
+        low[j] = 0
+    for i in range(n):
+        a = up_off[i]
+        for k in range(up_cnt[i]):
+            low[up_nbr[a + k]] += 1
+
+
+def _merge(up_off, up_nbr, up_cnt, offsets, nbr):
+    """The symmetric lists from the upper ones: each row holds its lower list
+    (every i < j that listed j, filled in increasing i) and then its upper
+    list (copied), so that it ascends, as the general search's lists do."""
+    n = up_cnt.shape[0]
+    cur = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        cur[j] = offsets[j]
+    for i in range(n):
+        a = up_off[i]
+        b = offsets[i + 1] - up_cnt[i]
+        for k in range(up_cnt[i]):
+            j = up_nbr[a + k]
+            nbr[b + k] = j
+            nbr[cur[j]] = i
+            cur[j] += 1
 
 
 def _compact(cap_offsets, nbr_cap, offsets, nbr):
@@ -307,7 +351,8 @@ def _compiled():
         _K = types.SimpleNamespace(keys=ser(_morton_keys), boxes=ser(_leaf_boxes),
                                    leaf_pass=thr(_leaf_pass),
                                    leaf_pass3=thr(_leaf_pass_open3), disp=ser(_max_displacement),
-                                   compact=ser(_compact))
+                                   compact=ser(_compact), lower=ser(_lower_counts),
+                                   merge=ser(_merge))
     return _K
 
 
@@ -387,7 +432,8 @@ def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None,
     lo, hi, rmax = k.boxes(xs, R, leaf_size, nleaf, nl2)
     counts = np.zeros(n, dtype=np.int64)
     offsets = np.zeros(n + 1, dtype=np.int64)
-    if d == 3 and not per.any():
+    half = d == 3 and not per.any()
+    if half:
         P = np.ascontiguousarray(xs.T)
         kern, head = k.leaf_pass3, (P[0], P[1], P[2])
     else:
@@ -397,20 +443,35 @@ def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None,
         run(kern, nleaf, *head, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offs, out,
             counts, fill, nthreads=nthreads, cost=cost)
 
+    def finish(room_offsets, room):
+        """The final lists from what the search wrote into ``room``."""
+        if half:
+            low = np.empty(n, dtype=np.int64)
+            k.lower(room_offsets, room, counts, low)
+            np.cumsum(counts + low, out=offsets[1:])
+            nbr = np.empty(int(offsets[-1]), dtype=np.int32)
+            k.merge(room_offsets, room, counts, offsets, nbr)
+        else:
+            np.cumsum(counts, out=offsets[1:])
+            nbr = np.empty(int(offsets[-1]), dtype=np.int32)
+            k.compact(room_offsets, room, offsets, nbr)
+        return NeighbourLists(offsets, nbr, R, xs.copy())
+
     if guess is not None and guess.shape[0] == n:
+        # (the open 3D search fills upper lists, within the same room)
         cap = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(guess, out=cap[1:])
         room = np.empty(int(cap[-1]), dtype=np.int32)
         # the previous counts also balance the threads' work (by leaf)
         search(cap, room, True, cost=cap[np.minimum(np.arange(nleaf + 1) * leaf_size, n)])
         if np.all(counts <= guess):
-            np.cumsum(counts, out=offsets[1:])
-            nbr = np.empty(int(offsets[-1]), dtype=np.int32)
-            k.compact(cap, room, offsets, nbr)
-            return NeighbourLists(offsets, nbr, R, xs.copy())
+            return finish(cap, room)
         del room
     search(offsets, np.zeros(0, dtype=np.int32), False)
-    np.cumsum(counts, out=offsets[1:])
-    nbr = np.empty(int(offsets[-1]), dtype=np.int32)
-    search(offsets, nbr, True)
-    return NeighbourLists(offsets, nbr, R, xs.copy())
+    exact = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(counts, out=exact[1:])
+    room = np.empty(int(exact[-1]), dtype=np.int32)
+    search(exact, room, True)
+    if not half:
+        return NeighbourLists(exact, room, R, xs.copy())
+    return finish(exact, room)
