@@ -1,6 +1,7 @@
 """The Simulation: particles and components composed, one right-hand side, a run loop."""
 from __future__ import annotations
 
+import math
 import time
 from typing import Callable
 
@@ -64,6 +65,8 @@ class Derived:
 def _check_finite(t, x, v, u, where):
     """Raise :class:`NumericalError` naming the first non-finite field and its particles."""
     for name, arr in (("x", x), ("v", v), ("u", u)):
+        if math.isfinite(float(np.add.reduce(arr, axis=None))):
+            continue        # a finite sum has no inf or nan in it (the cheap test)
         bad = ~np.isfinite(arr)
         if bad.ndim == 2:
             bad = bad.any(axis=1)

@@ -421,3 +421,27 @@ def test_softening_length_scale_matches_kernel_support():
     r = 2.0 * h * (1 - 1e-6)
     assert softened_force(r, h) < 1.0 / r**2
     assert math.isclose(softened_force(2.0 * h, h), 1.0 / (2.0 * h) ** 2, rel_tol=1e-15)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_direct_names_non_finite_positions_and_accepts_huge_finite_ones(engine):
+    """The solver's input check: a nan or inf position raises ParticleError naming
+    the particle; positions whose sum overflows (all finite) are accepted (the
+    check's cheap first test is the sum)."""
+    rng = np.random.default_rng(17)
+    print("seed 17")
+    x = rng.random((40, 3))
+    m = np.full(40, 0.025)
+    h = np.full(40, 0.1)
+    g = DirectGravity(engine=engine)
+    for bad, k in ((np.nan, 7), (np.inf, 23), (-np.inf, 0)):
+        xb = x.copy()
+        xb[k, 1] = bad
+        with pytest.raises(ParticleError, match=rf"non-finite positions x at particles.*\b{k}\b") as e:
+            g.accelerations(xb, m, h)
+        assert list(e.value.indices) == [k]
+    big = x * 1e307                       # every value finite, their sum is inf
+    assert not np.isfinite(big.sum())
+    with np.errstate(all="ignore"):       # (the separations' squares overflow)
+        a, phi = g.accelerations(big, m, h * 1e307)   # no ParticleError
+    assert a.shape == (40, 3)

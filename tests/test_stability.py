@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 import pytest
 
 from sphkit import ParameterError
@@ -54,3 +56,19 @@ def test_full_suite_as_expected(tmp_path):
     rows = run_suite(out=tmp_path)
     print((tmp_path / "stability.md").read_text())
     assert all(r["passed"] for r in rows), [r["case"] for r in rows if not r["passed"]]
+
+
+def test_finite_check_names_the_field_and_particles_even_when_the_sum_overflows():
+    """The right-hand side's guard: a nan in v at particle 5 is named; finite
+    values whose sum overflows pass (its cheap first test is the sum)."""
+    from sphkit.errors import NumericalError
+    from sphkit.simulation import _check_finite
+
+    x = np.zeros((10, 3))
+    v = np.zeros((10, 3))
+    u = np.ones(10)
+    _check_finite(0.0, x + 1e308, v, u, "here")           # the sum is inf, every value finite
+    v[5, 2] = np.nan
+    with pytest.raises(NumericalError, match=r"v became non-finite at particle\(s\) \[5\] here") as e:
+        _check_finite(0.0, x, v, u, "here")
+    assert e.value.field == "v" and list(e.value.indices) == [5]
