@@ -99,11 +99,24 @@ def _pairs_sorted_1d(x, reach):
     xs, rs = x[order], reach[order]
     k = np.arange(n)
     uniform = rs[0] == rs.min() == rs.max()
+    r_exact = float(rs[0])
     # a margin for the rounding of x +- reach, relative to both (the passes find
     # a superset; the caller's distance test decides)
     rs = rs * (1.0 + 1e-12) + 4.0 * np.finfo(float).eps * float(np.abs(xs).max())
     # right-looking: particle k sees sorted k+1 .. hi_k-1
     hi = np.searchsorted(xs, xs + rs, side="left")
+    if uniform:
+        # the margin admits only partners within a few ulps of the reach, at the
+        # end of each run: drop those that fail the caller's test (r < reach;
+        # sqrt(d^2) == |d| in binary floating point), so that its filter keeps
+        # all and copies nothing (on a lattice like the default tube's, some
+        # pairs sit exactly at the reach)
+        while True:
+            last = np.maximum(hi - 1, 0)
+            over = (hi - 1 > k) & (xs[last] - xs >= r_exact)
+            if not over.any():
+                break
+            hi = np.where(over, hi - 1, hi)
     cnt_r = hi - k - 1
     a = np.repeat(k, cnt_r)
     # entry e of particle k's run is k + 1 + (e - first entry of the run)
