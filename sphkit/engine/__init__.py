@@ -52,6 +52,11 @@ COMPILED_ABOVE = {1: 1000, 2: 200, 3: 200}
 #: thread (~0.5 ms of work per pass, where handing chunks to the pool costs as much)
 SERIAL_BELOW = 50_000
 
+#: the O(N) pass that fills the force pass's particle table runs on one thread
+#: below this many particles (at 1200 it is ~0.05 ms of work, while handing it
+#: to the pool costs several times that on this project's machine)
+TABLE_SERIAL_BELOW = 20_000
+
 _log = logging.getLogger("sphkit.engine")
 
 
@@ -332,7 +337,7 @@ class CompiledEngine:
                     L.nbr, self.per, self.L, zeta, nthreads=nt, cost=L.offsets)
         Q = np.empty((n, mod._NQ))
         run(mod.pair_factors, n, s["xs"], vs, s["ms"], ps, s["rho"], cs, omega, zeta, s["hs"],
-            self.adaptive, Q, nthreads=nt)
+            self.adaptive, Q, nthreads=nt if n >= TABLE_SERIAL_BELOW else 1)
         a = np.empty((n, self.kernel.dim))
         du = np.empty(n)
         vsig = np.empty(n)

@@ -25,7 +25,12 @@ sum over them in loops without branches -- every pair term is evaluated
 and selected by its support test -- which the compiler vectorises. On the
 default collision's 1200 particles, 2 threads, measured in turns: density
 6.5 -> 1.2-1.5 ms per step, forces 4.7 -> 2.2-2.8 ms; a 10^5 hydro step
-0.37-0.49 -> 0.22-0.23 s (benchmarks/README.md). Three things make them
+0.37-0.49 -> 0.22-0.23 s (benchmarks/README.md). The gathers keep only
+the partners whose terms can be nonzero (the force pass those within the
+pair's reach, the density pass those within the list's own radius): the
+lists also hold the skin and, for the density, the pairs listed for the
+partner's larger radius (192 entries per particle on the collision's late
+state, of which 138 interact and 120 lie within R_i). Three things make them
 vectorise: numba's numpy error model (a division by zero gives inf or nan,
 as on the numpy path, instead of a branch to an exception), unsigned
 indices (no negative-index wrap-around) and, for the sums only,

@@ -18,17 +18,25 @@ Method
    :math:`r_{ij} < \max(R_i, R_j)`, the symmetric criterion that lets
    either particle of a pair see the other (grad-h schemes need it; the
    constant-h pair-mean criterion is a subset).
-4. In an open 3D box (planets, every self-gravitating scene) each leaf
-   copies the particles of its candidate leaves once into contiguous
-   buffers (positions split by axis, radii, indices), and each of its
-   particles tests all of them in one loop that vectorises, indexed
-   unsigned (no negative-index wrap-around), then keeps the hits in a loop
-   without a branch (:func:`_leaf_pass_open3`). It tests more particles than
-   a per-particle cut by leaf boxes would (1442 against 518 per particle
-   for a 10^5 lattice sphere), each for less: the same build time at 10^5,
-   0.77-0.83 of it on the default collision's late state, measured in one
-   process against that cut, with the same lists. Periodic boxes and 1D/2D
-   use the general loop; both give the same lists, in the same order.
+4. In an open 3D box (planets, every self-gravitating scene) the search
+   tests each pair once, from its lower index: each leaf copies the
+   particles of its candidate leaves from itself on (a lower leaf found
+   its pairs with this one) once into contiguous buffers, its own first,
+   and each of its particles tests those after itself in one loop that
+   vectorises, indexed unsigned (no negative-index wrap-around), then
+   keeps the hits in a loop without a branch (:func:`_leaf_pass_open3`).
+   That gives each particle its upper list (partners j > i); a
+   transposition (:func:`_lower_counts`, :func:`_merge`) adds each
+   particle's lower list in front, so that every row ascends, as the
+   general loop's rows do. It tests more particles than a per-particle
+   cut by leaf boxes would (1442 against 518 per particle for a 10^5
+   lattice sphere, before the halving), each for less. On the default
+   collision's state at t = 25 (1200 particles, about 1150 candidates per
+   particle, 192 entries) the halving took the search from 6.9-7.4 to
+   4.2-5.6 ms on one thread and from 4.0-4.5 to 3.3-4.7 ms on two (the
+   transposition, about 0.6 ms, is serial). Periodic boxes and 1D/2D
+   use the general loop, which tests every pair from both sides; both
+   give the same lists, in the same order.
 
 The result is a compact per-particle list (CSR: ``offsets`` of length N + 1
 and ``nbr`` in int32), memory O(N x neighbours), nothing per pair in
@@ -406,7 +414,10 @@ def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None,
     With ``guess`` (an upper estimate of each particle's count, e.g. from the
     previous build in the same order) the search runs once into that room
     and is compacted; only if some particle does not fit is it run again,
-    counting first. Without it, one pass counts and a second fills.
+    counting first. Without it, one pass counts and a second fills. The
+    open 3D search fills upper lists (j > i) into the room, which
+    :func:`_merge` turns into the final lists; without a guess its room is
+    sized exactly, half the final lists' length.
 
     Parameters
     ----------
