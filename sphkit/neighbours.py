@@ -107,13 +107,16 @@ def _pairs_sorted_1d(x, reach):
     hi = np.searchsorted(xs, xs + rs, side="left")
     if uniform:
         # the margin admits only partners within a few ulps of the reach, at the
-        # end of each run: drop those that fail the caller's test (r < reach;
-        # sqrt(d^2) == |d| in binary floating point), so that its filter keeps
-        # all and copies nothing (on a lattice like the default tube's, some
-        # pairs sit exactly at the reach)
-        while True:
+        # end of each run: drop those that fail the caller's test, computed as
+        # it computes it (r = sqrt(d^2) < reach), so that its filter usually
+        # keeps all and copies nothing (on a lattice like the default tube's,
+        # some pairs sit exactly at the reach). At most two passes: the
+        # caller's filter still decides, and removes any left (a stack of
+        # duplicates at the reach would otherwise take a pass each)
+        for _ in range(2):
             last = np.maximum(hi - 1, 0)
-            over = (hi - 1 > k) & (xs[last] - xs >= r_exact)
+            d = xs[last] - xs
+            over = (hi - 1 > k) & (np.sqrt(d * d) >= r_exact)
             if not over.any():
                 break
             hi = np.where(over, hi - 1, hi)

@@ -1,7 +1,6 @@
 """The Simulation: particles and components composed, one right-hand side, a run loop."""
 from __future__ import annotations
 
-import math
 import time
 from typing import Callable
 
@@ -65,7 +64,9 @@ class Derived:
 def _check_finite(t, x, v, u, where):
     """Raise :class:`NumericalError` naming the first non-finite field and its particles."""
     for name, arr in (("x", x), ("v", v), ("u", u)):
-        if math.isfinite(float(np.add.reduce(arr, axis=None))):
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = np.add.reduce(arr, axis=None)
+        if np.isfinite(total):
             continue        # a finite sum has no inf or nan in it (the cheap test)
         bad = ~np.isfinite(arr)
         if bad.ndim == 2:

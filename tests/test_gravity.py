@@ -441,7 +441,21 @@ def test_direct_names_non_finite_positions_and_accepts_huge_finite_ones(engine):
             g.accelerations(xb, m, h)
         assert list(e.value.indices) == [k]
     big = x * 1e307                       # every value finite, their sum is inf
-    assert not np.isfinite(big.sum())
+    with np.errstate(over="ignore"):
+        assert not np.isfinite(big.sum())
     with np.errstate(all="ignore"):       # (the separations' squares overflow)
         a, phi = g.accelerations(big, m, h * 1e307)   # no ParticleError
     assert a.shape == (40, 3)
+
+
+def test_direct_input_check_under_raising_floating_point_errors():
+    """np.errstate(all="raise"): +inf and -inf positions together still give the
+    ParticleError naming both particles, not a FloatingPointError from the
+    check's cheap sum."""
+    x = np.random.default_rng(18).random((10, 3))
+    print("seed 18")
+    x[2, 0], x[7, 1] = np.inf, -np.inf
+    with np.errstate(all="raise"):
+        with pytest.raises(ParticleError, match=r"non-finite positions x at particles \[2, 7\]"):
+            DirectGravity(engine="numpy").accelerations(x, np.ones(10), np.full(10, 0.1))
+

@@ -273,3 +273,26 @@ def test_adaptive_h_isolated_particle_is_reported_not_nan():
                      res.omega)
     assert np.all(np.isfinite(f.a)) and np.all(np.isfinite(f.dudt))
     np.testing.assert_array_equal(f.a[n], 0.0)
+
+
+@pytest.mark.parametrize("case", ["underflow", "duplicates-at-reach"])
+def test_find_pairs_1d_uniform_reach_edge_sets(case):
+    """The 1D sweep with one reach trims the candidates its margin admits, with
+    the caller's own distance (r = sqrt(d^2)): where d^2 underflows (r = 0 for a
+    pair exactly at the reach, which the caller keeps) and where many
+    duplicates sit exactly at the reach (more than its two trimming passes
+    remove; the caller's filter takes the rest), the pairs equal brute force."""
+    rng = _rng(7 + len(case))
+    print(f"seed {SEED + 7 + len(case)}")
+    if case == "underflow":
+        x = np.array([[0.0], [1e-170]])
+        h = np.full(2, 5e-171)                        # reach 2h = |x_1 - x_0|
+    else:
+        reach = 0.03125
+        x = np.r_[rng.uniform(-1.0, 2.0, 200), [0.5], np.full(30, 0.5 + reach)][:, None]
+        h = np.full(x.shape[0], reach / 2.0)
+        assert (x[-30:, 0] - 0.5 == reach).all()      # exactly at the reach
+    pairs = find_pairs(x, h, 2.0)
+    brute = _brute_pairs(x, h, 2.0, None, "mean")
+    assert len(brute) > 0
+    _assert_same_pairs(pairs, brute, case)

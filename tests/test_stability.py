@@ -72,3 +72,20 @@ def test_finite_check_names_the_field_and_particles_even_when_the_sum_overflows(
     with pytest.raises(NumericalError, match=r"v became non-finite at particle\(s\) \[5\] here") as e:
         _check_finite(0.0, x, v, u, "here")
     assert e.value.field == "v" and list(e.value.indices) == [5]
+
+
+def test_finite_check_under_raising_floating_point_errors():
+    """With numpy's floating-point errors raised (np.errstate(all="raise"), as when
+    debugging a blow-up), the guard's cheap sum neither raises FloatingPointError
+    nor hides the particles: +inf and -inf together are named, and finite values
+    whose sum overflows pass."""
+    from sphkit.errors import NumericalError
+    from sphkit.simulation import _check_finite
+
+    x = np.zeros((6, 3))
+    x[1, 0], x[4, 2] = np.inf, -np.inf
+    with np.errstate(all="raise"):
+        _check_finite(0.0, np.full((6, 3), 1e308), np.zeros((6, 3)), np.ones(6), "here")
+        with pytest.raises(NumericalError, match=r"x became non-finite at particle\(s\) \[1, 4\]"):
+            _check_finite(0.0, x, np.zeros((6, 3)), np.ones(6), "here")
+

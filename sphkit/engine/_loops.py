@@ -120,8 +120,9 @@ def _gather(xs, ms, offsets, nbr, per, L, i, rb, mb, rcut):
     its Newton solve takes. The density pass passes the list's own radius R_i,
     which no h of the solve outgrows (K_SUPPORT h + 2 disp <= R_i): the
     entries beyond it, listed for their partner's larger radius, would add
-    only zeros. Every entry is written and the count advanced by the test,
-    without a branch."""
+    only zeros (at an exact hit r == R_i == K_SUPPORT h, a term that q's
+    rounding leaves about 1e-48 of the sum). Every entry is written and the
+    count advanced by the test, without a branch."""
     n = np.uint64(0)
     for kk in range(np.uint64(offsets[i]), np.uint64(offsets[i + 1])):
         j = np.uint64(nbr[kk])

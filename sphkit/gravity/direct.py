@@ -1,8 +1,6 @@
 """The direct softened sum: the exact (O(N^2), chunked) gravity reference."""
 from __future__ import annotations
 
-import math
-
 import attrs
 import numpy as np
 
@@ -28,7 +26,8 @@ def _check_inputs(owner: str, x, m, h):
     if h.shape != (n,):
         raise ParameterError(f"{owner}: softening lengths h have shape {h.shape}; expected ({n},)")
     # a finite sum has no inf or nan in it: the cheap test first
-    finite = math.isfinite(float(np.add.reduce(x, axis=None)))
+    with np.errstate(over="ignore", invalid="ignore"):
+        finite = bool(np.isfinite(np.add.reduce(x, axis=None)))
     bad = np.zeros(0, dtype=np.int64) if finite else np.flatnonzero(~np.isfinite(x).all(axis=1))
     if bad.size:
         raise ParticleError(f"{owner}: non-finite positions x at particles "
