@@ -20,6 +20,7 @@ __all__ = [
     "TimestepCollapse",
     "ScenarioNotFound",
     "did_you_mean",
+    "all_finite",
     "format_indices",
 ]
 
@@ -112,3 +113,13 @@ def format_indices(indices, limit: int = 8) -> str:
     if idx.size > limit:
         return f"[{head}, ...] ({idx.size} in all)"
     return f"[{head}]"
+
+
+def all_finite(a) -> bool:
+    """Whether the array ``a`` holds no inf or nan, by its sum: a finite sum has
+    neither (the cheap first test of the guards, which then search particle
+    by particle only when it fails). Overflow of a finite sum and inf - inf
+    warn nothing and never raise, whatever numpy's error state."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bool(np.isfinite(np.add.reduce(a, axis=None)))
+

@@ -10,8 +10,8 @@ import numpy as np
 from .analysis.errors import l1_error, quadrature_weights
 from .checks import default_checks, verdict
 from .eos import EquationOfState
-from .errors import (NumericalError, ParameterError, TimestepCollapse, did_you_mean,
-                     format_indices)
+from .errors import (NumericalError, ParameterError, TimestepCollapse, all_finite,
+                     did_you_mean, format_indices)
 from .hydro import hydro_forces
 from .integrators import Integrator, Leapfrog
 from .kernels import Kernel
@@ -64,10 +64,8 @@ class Derived:
 def _check_finite(t, x, v, u, where):
     """Raise :class:`NumericalError` naming the first non-finite field and its particles."""
     for name, arr in (("x", x), ("v", v), ("u", u)):
-        with np.errstate(over="ignore", invalid="ignore"):
-            total = np.add.reduce(arr, axis=None)
-        if np.isfinite(total):
-            continue        # a finite sum has no inf or nan in it (the cheap test)
+        if all_finite(arr):
+            continue
         bad = ~np.isfinite(arr)
         if bad.ndim == 2:
             bad = bad.any(axis=1)

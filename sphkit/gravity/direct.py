@@ -4,7 +4,7 @@ from __future__ import annotations
 import attrs
 import numpy as np
 
-from ..errors import ParameterError, ParticleError, format_indices
+from ..errors import ParameterError, ParticleError, all_finite, format_indices
 from . import Gravity, _positive_int
 from .softening import BAND, _force_over_r_and_potential
 
@@ -25,10 +25,8 @@ def _check_inputs(owner: str, x, m, h):
         raise ParameterError(f"{owner}: masses m have shape {m.shape}; expected ({n},)")
     if h.shape != (n,):
         raise ParameterError(f"{owner}: softening lengths h have shape {h.shape}; expected ({n},)")
-    # a finite sum has no inf or nan in it: the cheap test first
-    with np.errstate(over="ignore", invalid="ignore"):
-        finite = bool(np.isfinite(np.add.reduce(x, axis=None)))
-    bad = np.zeros(0, dtype=np.int64) if finite else np.flatnonzero(~np.isfinite(x).all(axis=1))
+    bad = (np.zeros(0, dtype=np.int64) if all_finite(x)
+           else np.flatnonzero(~np.isfinite(x).all(axis=1)))
     if bad.size:
         raise ParticleError(f"{owner}: non-finite positions x at particles "
                             f"{format_indices(bad)}", field="x", indices=bad)
