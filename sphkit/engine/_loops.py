@@ -329,9 +329,10 @@ def _gather_pairs(Q, offsets, nbr, per, L, i, adaptive, B):
     dx, dy, dz (x_i - x_j, minimum image), r^2, v_ij . x_ij, and h, 1/h, the
     kernel-gradient normalisation, A, Z, c, rho, m of j (rows 0-12; rows DIM to
     2 unused below 3D); returns their count. A pair interacts within
-    K_SUPPORT max(h_i, h_j) (``adaptive``) or K_SUPPORT (h_i + h_j)/2, the test
-    of :func:`_pair_terms` (which still applies it): the lists also hold the
-    pairs of their skin, whose terms are zero. Every entry is written and the
+    K_SUPPORT max(h_i, h_j) (``adaptive``) or K_SUPPORT (h_i + h_j)/2, the
+    support test of the pair terms, made here once (:func:`_pair_terms` sums
+    what is gathered): the lists also hold the pairs of their skin, whose
+    terms are zero. Every entry is written and the
     count advanced by the test, without a branch. Indexed unsigned (no
     negative-index wrap-around in the loads)."""
     n = np.uint64(0)
@@ -359,13 +360,14 @@ def _gather_pairs(Q, offsets, nbr, per, L, i, adaptive, B):
 
 
 def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, G_near, T):
-    """Each gathered pair's force factor m_j F / r, du/dt term, signal speed and
-    whether it interacts (rows 0-3 of ``T``; zero where it does not).
+    """Each gathered pair's force factor m_j F / r, du/dt term and signal speed
+    (rows 0-2 of ``T``); :func:`_gather_pairs` gathered only the pairs that
+    interact.
 
     ``G_near`` (a float, not None): also the softened near field of
     self-gravity, each pair's :func:`pair_gravity_select` times its near
     share ``1 - far_weight`` (within 2 max(h_i, h_j); the gravity solver sums
-    the far shares), added to the force factor, and its potential in row 4.
+    the far shares), added to the force factor, and its potential in row 3.
     With None, numba prunes the branch before compiling.
 
     One element per pair and no reduction, compiled without fast-math, so
@@ -378,11 +380,6 @@ def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, G
         vr = B[4, k]
         hj = B[5, k]
         hij = 0.5 * (hi + hj)
-        if adaptive:
-            reach = K_SUPPORT * max(hi, hj)
-        else:
-            reach = K_SUPPORT * hij
-        inside = r2 < reach * reach
         r = math.sqrt(r2)
         ir = 1.0 / (r if r > 0 else 1.0)
         Aj = B[8, k]
@@ -404,7 +401,7 @@ def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, G
         if with_zeta:
             F += 0.5 * G * (Zi * gi + B[9, k] * gj)
         mj = B[12, k]
-        T[0, k] = mj * F * ir if inside else 0.0
+        T[0, k] = mj * F * ir
         if G_near is not None:
             ihj = B[6, k]
             # T = (2 max(h_i, h_j))^2, and 1 / (BAND T) without a division
@@ -412,22 +409,20 @@ def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, G
             wn = 1.0 - far_weight(r2, Tg, (0.25 / BAND) * min(ihi * ihi, ihj * ihj))
             fr, phi = pair_gravity_select(r2, hi, ihi, hj, ihj)
             T[0, k] += G_near * mj * wn * fr
-            T[4, k] = mj * wn * phi
-        T[1, k] = mj * (Ai * gi + 0.5 * visc * g) * (vr * ir) if inside else 0.0
-        T[2, k] = vsp if inside else 0.0
-        T[3, k] = 1.0 if inside else 0.0
+            T[3, k] = mj * wn * phi
+        T[1, k] = mj * (Ai * gi + 0.5 * visc * g) * (vr * ir)
+        T[2, k] = vsp
 
 
 def _reduce_pairs(B, T, nk, acc):
-    """Sums of :func:`_pair_terms` over the list: acceleration into ``acc``;
-    returns (du/dt, the largest signal speed, the count of interacting pairs).
-    Compiled with reassociation (the sums vectorise); one fixed sequence of
-    operations per particle, whatever the thread count."""
+    """Sums of :func:`_pair_terms` over the gathered pairs: acceleration into
+    ``acc``; returns (du/dt, the largest signal speed). Compiled with
+    reassociation (the sums vectorise); one fixed sequence of operations per
+    particle, whatever the thread count."""
     ax = 0.0
     ay = 0.0
     az = 0.0
     du = 0.0
-    nn = 0.0
     for k in range(np.uint64(nk)):
         f = T[0, k]
         ax -= f * B[0, k]
@@ -436,7 +431,6 @@ def _reduce_pairs(B, T, nk, acc):
         if DIM > 2:
             az -= f * B[2, k]
         du += T[1, k]
-        nn += T[3, k]
     vs = 0.0
     for k in range(np.uint64(nk)):
         vs = max(vs, T[2, k])
@@ -445,7 +439,7 @@ def _reduce_pairs(B, T, nk, acc):
         acc[1] = ay
     if DIM > 2:
         acc[2] = az
-    return du, vs, nn
+    return du, vs
 
 
 def _sum_row(T, row, nk):
@@ -475,7 +469,7 @@ def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_
     """
     most = _longest(offsets, i0, i1)
     B = np.empty((_NB, most))
-    T = np.empty((5, most))
+    T = np.empty((4, most))
     acc = np.zeros(3)
     for i in range(i0, i1):
         nk = _gather_pairs(Q, offsets, nbr, per, L, i, adaptive, B)
@@ -485,13 +479,13 @@ def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_
         else:
             _pair_terms(B, nk, Q[i, _QH], Q[i, _QIH], Q[i, _QGN], Q[i, _QA], Q[i, _QZ],
                         Q[i, _QC], Q[i, _QRHO], G, adaptive, with_zeta, G, T)
-            phi_out[i] = G * _sum_row(T, 4, nk)
-        du, vsp, nn = _reduce_pairs(B, T, nk, acc)
+            phi_out[i] = G * _sum_row(T, 3, nk)
+        du, vsp = _reduce_pairs(B, T, nk, acc)
         for k in range(DIM):
             a_out[i, k] = acc[k]
         du_out[i] = du
         vsig_out[i] = max(Q[i, _QC], vsp)
-        nn_out[i] = int(nn)
+        nn_out[i] = int(nk)
 
 
 #: the functions the generator compiles: (name, threaded over an index range)
