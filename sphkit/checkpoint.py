@@ -84,9 +84,11 @@ def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool =
         meta["last_current"] = bool(sim._last_current)
         meta["n_pairs"] = int(sim.last.n_pairs)
         for f in attrs.fields(type(sim.last)):
-            val = getattr(sim.last, f.name)
-            if f.name not in ("m", "n_pairs") and val is not None:
-                arrays["last_" + f.name] = np.array(val)
+            if f.metadata.get("transient"):
+                continue                  # (a deferred part, included by its field's read)
+            val = getattr(sim.last, f.alias)
+            if f.alias not in ("m", "n_pairs") and val is not None:
+                arrays["last_" + f.alias] = np.array(val)
     return meta, arrays
 
 

@@ -51,7 +51,7 @@ class Derived:
     a: np.ndarray
     dudt: np.ndarray
     u: np.ndarray
-    phi: np.ndarray | None = None
+    _phi: np.ndarray | None = attrs.field(default=None, alias="phi")
     omega: np.ndarray | None = None
     n_pairs: int = 0
     failed: np.ndarray | None = None
@@ -59,6 +59,20 @@ class Derived:
     x: np.ndarray | None = None
     v: np.ndarray | None = None
     m: np.ndarray | None = None
+    #: a deferred part of ``phi`` (the compiled engine's near field), added on first read
+    _phi_near: Callable | None = attrs.field(default=None, alias="phi_near", repr=False,
+                                             eq=False, metadata={"transient": True})
+
+    @property
+    def phi(self) -> np.ndarray | None:
+        """Gravitational potential per unit mass (None without gravity). With
+        gravity's near field summed by the compiled engine, its part of the
+        potential, which only the diagnostics read, is computed here on first
+        read rather than at every evaluation."""
+        if self._phi_near is not None:
+            self._phi = self._phi + self._phi_near()
+            self._phi_near = None
+        return self._phi
 
 
 def _check_finite(t, x, v, u, where):
@@ -304,17 +318,16 @@ class Simulation:
             a, dudt, vsig, n_pairs = f.a, f.dudt, f.vsig, len(dens.pairs)
         else:
             fused = fuse_soft and dens.omega is not None
-            out = eng.forces(v, pr, cs, grav.G if fused else None,
-                             G_near=grav.G if near else None)
-            a, dudt, vsig, n_pairs = out[:4]
-            if near:
-                phi_near = out[4]
+            a, dudt, vsig, n_pairs = eng.forces(v, pr, cs, grav.G if fused else None,
+                                                G_near=grav.G if near else None)
         phi = None
         if grav is not None:
             if near:
-                # the far field here; the engine summed the softened near field
+                # the far field here; the engine summed the softened near field,
+                # whose potential it gives when the potential is read
                 ag, phi = grav.accelerations(x, p.m, h, far_only=True)
-                phi += phi_near
+                G, token = float(grav.G), eng.evaluations
+                phi_near = lambda: G * eng.near_potential(token)  # noqa: E731
             else:
                 ag, phi = grav.accelerations(x, p.m, h)
             a += ag
@@ -334,7 +347,7 @@ class Simulation:
         self._h_failures += dens.failed.size
         self.last = Derived(rho=rho, p=pr, cs=cs, h=h, vsig=vsig, a=a, dudt=dudt, u=u,
                             phi=phi, omega=dens.omega, n_pairs=n_pairs,
-                            failed=dens.failed, x=x, v=v, m=p.m)
+                            failed=dens.failed, x=x, v=v, m=p.m, phi_near=phi_near)
         self._last_current = x is p.x and v is p.v and u is p.u
         return a, dudt
 
@@ -630,6 +643,9 @@ class Simulation:
         """Fresh neighbour lists at every output time, so that a run resumed from
         a checkpoint sums in the same order as the run that wrote it."""
         if self._engine is not None:
+            if self.last is not None:
+                # a deferred near-field potential reads the engine state the reset drops
+                _ = self.last.phi
             self._engine.reset()
 
     def _checkpoint(self, path, report, done, h_pre, steps0, evals0):

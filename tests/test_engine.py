@@ -606,6 +606,33 @@ def _gravity_rhs(p, gravity, near, threads=None):
     return sim, a.copy(), sim.last.phi.copy()
 
 
+def test_near_field_potential_is_computed_when_read_and_never_from_a_later_state():
+    """With the near field in the engine, the force pass skips its potential and
+    ``Derived.phi`` computes it on first read, from the engine's state of that
+    evaluation: equal to the potential of the same evaluation without the split
+    (the solver's own sum) to round-off; read after a later evaluation has
+    replaced the state, it raises instead of giving a wrong potential; the
+    simulation's own resets (outputs, sync points) compute it first."""
+    from sphkit.gravity import DirectGravity
+
+    p = _clump(600, 23)
+    sim, _, phi = _gravity_rhs(p, DirectGravity(engine="compiled"), True)
+    _, _, phi_ref = _gravity_rhs(p, DirectGravity(engine="compiled"), False)
+    assert np.max(np.abs(phi - phi_ref)) <= 1e-12 * np.max(np.abs(phi_ref))
+    x, v, u = sim.particles.x, sim.particles.v, sim.particles.u
+    sim.derivatives(x, v, u, 0.0)
+    stale = sim.last
+    sim.derivatives(x + 1e-3, v, u, 0.0)          # a later evaluation replaces the state
+    with pytest.raises(RuntimeError, match="replaced its state"):
+        stale.phi
+    kept = sim.last
+    sim._reset_engine()                            # an output or sync point
+    p2 = p.copy()
+    p2.x = p.x + 1e-3
+    _, _, phi2 = _gravity_rhs(p2, DirectGravity(engine="compiled"), False)
+    assert np.max(np.abs(kept.phi - phi2)) <= 1e-12 * np.max(np.abs(phi2))
+
+
 @pytest.mark.parametrize("solver", ["direct", "tree"])
 def test_gravity_near_field_in_the_engine_equals_the_solver(solver):
     """The engine's softened near field plus the solver's far field (far_only)

@@ -96,7 +96,7 @@ names = set()
 for _, e in rec.buffer:
     if "dispatcher" in e.data:
         name = e.data["dispatcher"].py_func.__name__
-        if name == "forces":   # which specialisation: phi_out None or an array
+        if name == "forces":   # which specialisation: G_near None or a float
             name += ":" + str(e.data["args"][-3])
         names.add(name)
 print(json.dumps(sorted(names)))
@@ -117,10 +117,10 @@ def compiled_in_fresh_caches(kind: str, tmp_path) -> list:
 def test_compiled_hydro_scene_compiles_no_softening(tmp_path):
     """The engine's density pass can sum the softening's grad-h factor, and its
     force pass gravity's near field; a scene without gravity must not compile
-    that code (numba prunes the branches: the force pass only in its phi_out =
+    that code (numba prunes the branches: the force pass only in its G_near =
     None form), while scenes with gravity do (the positive controls). The
     softening's scalar helpers are inlined, so they compile inside these."""
-    soft = {"_zeta_r", "softening_zeta", "_direct_tiles"}
+    soft = {"_zeta_r", "softening_zeta", "_direct_tiles", "near_potential", "_near_phi_terms"}
     hydro = compiled_in_fresh_caches("hydro", tmp_path)
     print("hydro compiles", hydro)
     assert "density_adaptive" in hydro and not soft & set(hydro)
@@ -131,4 +131,4 @@ def test_compiled_hydro_scene_compiles_no_softening(tmp_path):
     near = compiled_in_fresh_caches("near", tmp_path)
     print("near field in the engine compiles", near)
     assert {"_zeta_r", "_direct_tiles"} <= set(near)
-    assert [n for n in near if n.startswith("forces")] == ["forces:array(float64, 1d, C)"]
+    assert [n for n in near if n.startswith("forces")] == ["forces:float64"]

@@ -130,6 +130,9 @@ class CompiledEngine:
         self.serial_below = int(serial_below)
         self._since_sort = 0
         self._s = {}
+        #: density passes and resets so far: each replaces the state that
+        #: :meth:`near_potential` reads
+        self.evaluations = 0
 
     # ---------------------------------------------------------------- lists
     def reset(self) -> None:
@@ -144,6 +147,7 @@ class CompiledEngine:
         self.lists = None
         self._since_sort = 0
         self._s = {}
+        self.evaluations += 1
 
     def _wrap(self, x):
         if self.box is not None and self.per.any():
@@ -304,6 +308,7 @@ class CompiledEngine:
             failed_s = np.zeros(0, dtype=np.int64)
         self._s = {"xs": xs, "ms": ms, "hs": hs, "rho": rho, "omega": omega,
                    "zeta": zeta_s}
+        self.evaluations += 1
         un = self._unsort
         failed = np.sort(self.order[failed_s]) if failed_s.size else failed_s
         return DensityResult(un(rho), un(hs), None if omega is None else un(omega), None,
@@ -315,8 +320,8 @@ class CompiledEngine:
         ``G`` (not None) adds the softening's grad-h term of self-gravity.
         ``G_near`` (not None; 3D, adaptive h, a kernel whose support covers
         the softening's 2h): adds the softened near field of self-gravity
-        with that constant (see :func:`sphkit.gravity.splits_near_field`) and
-        returns its potential per unit mass as a fifth element.
+        with that constant (see :func:`sphkit.gravity.splits_near_field`);
+        :meth:`near_potential` gives its potential.
         """
         mod = self.mod
         s = self._s
@@ -342,23 +347,46 @@ class CompiledEngine:
         du = np.empty(n)
         vsig = np.empty(n)
         nn = np.empty(n, dtype=np.int64)
-        phi = None
         if G_near is not None:
             if not self.near_gravity_ok():
                 raise ParameterError("the engine sums the near field of gravity only in 3D, "
                                      "with an adaptive h, open boundaries and a kernel "
                                      "support of at least 2h")
-            phi = np.empty(n)
             if G is not None and float(G) != float(G_near):
                 raise ParameterError(f"G = {G!r} and G_near = {G_near!r}; expected one constant")
             G = G_near
         run(mod.forces, n, Q, float(G) if G is not None else 0.0, self.adaptive,
-            zeta.shape[0] == n, L.offsets, L.nbr, self.per, self.L, a, du, vsig, nn, phi,
-            nthreads=nt, cost=L.offsets)
+            zeta.shape[0] == n, L.offsets, L.nbr, self.per, self.L, a, du, vsig, nn,
+            None if G_near is None else float(G_near), nthreads=nt, cost=L.offsets)
         un = self._unsort
-        if phi is None:
-            return un(a), un(du), un(vsig), int(nn.sum()) // 2
-        return un(a), un(du), un(vsig), int(nn.sum()) // 2, un(phi)
+        return un(a), un(du), un(vsig), int(nn.sum()) // 2
+
+    def near_potential(self, evaluation=None):
+        """The potential per unit mass (per unit G) of gravity's softened near
+        field, the part :meth:`forces` adds with ``G_near``, in original
+        order, at the state of the last :meth:`density` call (computed on
+        demand: only the diagnostics read it).
+
+        ``evaluation``: the :attr:`evaluations` count the caller's state
+        belongs to; a later density pass has replaced that state, which is
+        then an error rather than a wrong potential.
+        """
+        if not self.near_gravity_ok():
+            raise ParameterError("the engine sums the near field of gravity only in 3D, "
+                                 "with an adaptive h, open boundaries and a kernel "
+                                 "support of at least 2h")
+        if evaluation is not None and evaluation != self.evaluations:
+            raise RuntimeError(f"the near-field potential of density pass {evaluation} was "
+                               f"asked for after pass {self.evaluations} replaced its state")
+        s = self._s
+        if "xs" not in s:
+            raise RuntimeError("near_potential() before any density() call")
+        L = self.lists
+        n = s["ms"].size
+        phi = np.empty(n)
+        run(self.mod.near_potential, n, s["xs"], s["ms"], s["hs"], L.offsets, L.nbr, phi,
+            nthreads=self._nthreads(), cost=L.offsets)
+        return self._unsort(phi)
 
     def near_gravity_ok(self) -> bool:
         """Whether :meth:`forces` can sum the softened near field of gravity:

@@ -367,8 +367,10 @@ def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, G
     ``G_near`` (a float, not None): also the softened near field of
     self-gravity, each pair's :func:`pair_gravity_select` times its near
     share ``1 - far_weight`` (within 2 max(h_i, h_j); the gravity solver sums
-    the far shares), added to the force factor, and its potential in row 3.
-    With None, numba prunes the branch before compiling.
+    the far shares), added to the force factor. Its potential, which only
+    the diagnostics read, is left to :func:`near_potential` (the compiler
+    drops the potential's polynomials here). With None, numba prunes the
+    branch before compiling.
 
     One element per pair and no reduction, compiled without fast-math, so
     that each pair term is the same floating-point number from either side
@@ -407,9 +409,8 @@ def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, G
             # T = (2 max(h_i, h_j))^2, and 1 / (BAND T) without a division
             Tg = max(4.0 * hi * hi, 4.0 * hj * hj)
             wn = 1.0 - far_weight(r2, Tg, (0.25 / BAND) * min(ihi * ihi, ihj * ihj))
-            fr, phi = pair_gravity_select(r2, hi, ihi, hj, ihj)
+            fr, _ = pair_gravity_select(r2, hi, ihi, hj, ihj)
             T[0, k] += G_near * mj * wn * fr
-            T[3, k] = mj * wn * phi
         T[1, k] = mj * (Ai * gi + 0.5 * visc * g) * (vr * ir)
         T[2, k] = vsp
 
@@ -451,7 +452,7 @@ def _sum_row(T, row, nk):
 
 
 def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_out, nn_out,
-           phi_out, i0, i1):
+           G_near, i0, i1):
     """Pressure, viscous (and softening grad-h) accelerations, du/dt, signal speed.
 
     ``Q``: the particle table of :func:`pair_factors`. ``adaptive``: grad-h
@@ -462,24 +463,20 @@ def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_
     (:func:`_gather_pairs`), the pair terms (:func:`_pair_terms`) and their
     sums (:func:`_reduce_pairs`); the last two vectorise.
 
-    ``phi_out`` (an array, not None; 3D, adaptive h): also the softened near
-    field of self-gravity with constant ``G`` (:func:`_pair_terms`), into the
-    accelerations, and its potential per unit mass into ``phi_out``; the
-    gravity solver adds the far field. With None, numba prunes it.
+    ``G_near`` (a float, not None; 3D, adaptive h): also the softened near
+    field of self-gravity with that constant (:func:`_pair_terms`), into the
+    accelerations; the gravity solver adds the far field, and
+    :func:`near_potential` gives the near field's potential when it is
+    asked for. With None, numba prunes it.
     """
     most = _longest(offsets, i0, i1)
     B = np.empty((_NB, most))
-    T = np.empty((4, most))
+    T = np.empty((3, most))
     acc = np.zeros(3)
     for i in range(i0, i1):
         nk = _gather_pairs(Q, offsets, nbr, per, L, i, adaptive, B)
-        if phi_out is None:
-            _pair_terms(B, nk, Q[i, _QH], Q[i, _QIH], Q[i, _QGN], Q[i, _QA], Q[i, _QZ],
-                        Q[i, _QC], Q[i, _QRHO], G, adaptive, with_zeta, None, T)
-        else:
-            _pair_terms(B, nk, Q[i, _QH], Q[i, _QIH], Q[i, _QGN], Q[i, _QA], Q[i, _QZ],
-                        Q[i, _QC], Q[i, _QRHO], G, adaptive, with_zeta, G, T)
-            phi_out[i] = G * _sum_row(T, 3, nk)
+        _pair_terms(B, nk, Q[i, _QH], Q[i, _QIH], Q[i, _QGN], Q[i, _QA], Q[i, _QZ],
+                    Q[i, _QC], Q[i, _QRHO], G, adaptive, with_zeta, G_near, T)
         du, vsp = _reduce_pairs(B, T, nk, acc)
         for k in range(DIM):
             a_out[i, k] = acc[k]
@@ -488,12 +485,59 @@ def forces(Q, G, adaptive, with_zeta, offsets, nbr, per, L, a_out, du_out, vsig_
         nn_out[i] = int(nk)
 
 
+def _near_phi_terms(B, nk, hi, ihi, t):
+    """Each gathered pair's near-field potential term m_j (1 - far_weight) phi
+    into ``t[0]`` (``B``: rows r^2, h_j, m_j), the expressions of
+    :func:`_pair_terms`; compiled strictly and free of branches, so that the
+    loop vectorises."""
+    for k in range(np.uint64(nk)):
+        r2 = B[0, k]
+        hj = B[1, k]
+        ihj = 1.0 / hj
+        Tg = max(4.0 * hi * hi, 4.0 * hj * hj)
+        wn = 1.0 - far_weight(r2, Tg, (0.25 / BAND) * min(ihi * ihi, ihj * ihj))
+        _, phi = pair_gravity_select(r2, hi, ihi, hj, ihj)
+        t[0, k] = B[2, k] * wn * phi
+
+
+def near_potential(xs, ms, hs, offsets, nbr, phi_out, i0, i1):
+    """The potential per unit mass and G of gravity's softened near field,
+    the part :func:`forces` adds to the accelerations (3D, adaptive h, a
+    kernel support of at least 2h): each pair within 2 max(h_i, h_j)
+    weighted by its near share ``1 - far_weight``. The partners the force
+    pass gathers, the same pair terms (:func:`_near_phi_terms`) and the same
+    sum, at the state of the last density pass; a pass of its own because
+    only the diagnostics (total energy) read it."""
+    most = _longest(offsets, i0, i1)
+    B = np.empty((3, most))
+    t = np.empty((1, most))
+    for i in range(i0, i1):
+        hi = hs[i]
+        ihi = 1.0 / hs[i]
+        n = np.uint64(0)
+        for kk in range(np.uint64(offsets[i]), np.uint64(offsets[i + 1])):
+            j = np.uint64(nbr[kk])
+            r2 = 0.0
+            for k in range(DIM):
+                d = xs[i, k] - xs[j, k]
+                r2 += d * d
+            hj = hs[j]
+            B[0, n] = r2
+            B[1, n] = hj
+            B[2, n] = ms[j]
+            reach = K_SUPPORT * max(hi, hj)
+            n += np.uint64(1) if r2 < reach * reach else np.uint64(0)
+        _near_phi_terms(B, n, hi, ihi, t)
+        phi_out[i] = _sum_row(t, 0, n)
+
+
 #: the functions the generator compiles: (name, threaded over an index range)
 COMPILE = (("_r2", False), ("_self_sums", False), ("_longest", False), ("_gather", False),
            ("_sums_r", False), ("dw_dr", False), ("_zeta_r", False),
            ("density_adaptive", True), ("density_constant", True), ("softening_zeta", True),
            ("pair_factors", True), ("_gather_pairs", False), ("_pair_terms", False),
-           ("_reduce_pairs", False), ("_sum_row", False), ("forces", True))
+           ("_reduce_pairs", False), ("_sum_row", False), ("forces", True),
+           ("_near_phi_terms", False), ("near_potential", True))
 
 #: functions compiled with reassociation and FMA contraction (so that their
 #: sums over a list vectorise), no finite-math assumptions. Each particle's
