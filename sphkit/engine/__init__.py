@@ -348,10 +348,7 @@ class CompiledEngine:
         vsig = np.empty(n)
         nn = np.empty(n, dtype=np.int64)
         if G_near is not None:
-            if not self.near_gravity_ok():
-                raise ParameterError("the engine sums the near field of gravity only in 3D, "
-                                     "with an adaptive h, open boundaries and a kernel "
-                                     "support of at least 2h")
+            self._require_near_gravity()
             if G is not None and float(G) != float(G_near):
                 raise ParameterError(f"G = {G!r} and G_near = {G_near!r}; expected one constant")
             G = G_near
@@ -371,10 +368,7 @@ class CompiledEngine:
         belongs to; a later density pass has replaced that state, which is
         then an error rather than a wrong potential.
         """
-        if not self.near_gravity_ok():
-            raise ParameterError("the engine sums the near field of gravity only in 3D, "
-                                 "with an adaptive h, open boundaries and a kernel "
-                                 "support of at least 2h")
+        self._require_near_gravity()
         if evaluation is not None and evaluation != self.evaluations:
             raise RuntimeError(f"the near-field potential of density pass {evaluation} was "
                                f"asked for after pass {self.evaluations} replaced its state")
@@ -387,6 +381,12 @@ class CompiledEngine:
         run(self.mod.near_potential, n, s["xs"], s["ms"], s["hs"], L.offsets, L.nbr, phi,
             nthreads=self._nthreads(), cost=L.offsets)
         return self._unsort(phi)
+
+    def _require_near_gravity(self):
+        if not self.near_gravity_ok():
+            raise ParameterError("the engine sums the near field of gravity only in 3D, "
+                                 "with an adaptive h, open boundaries and a kernel "
+                                 "support of at least 2h")
 
     def near_gravity_ok(self) -> bool:
         """Whether :meth:`forces` can sum the softened near field of gravity:

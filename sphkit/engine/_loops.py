@@ -85,7 +85,7 @@ def visc_pi(vr, r2, h_ij, rho_ij, c_ij):
 
 
 from sphkit.gravity.softening import (  # noqa: E402 (gravity scenes only)
-    BAND, _inner, _outer, far_weight, pair_gravity_select)
+    _inner, _outer, near_share, pair_gravity_select)
 # </components>
 
 
@@ -406,11 +406,8 @@ def _pair_terms(B, nk, hi, ihi, gni, Ai, Zi, ci, rhoi, G, adaptive, with_zeta, G
         T[0, k] = mj * F * ir
         if G_near is not None:
             ihj = B[6, k]
-            # T = (2 max(h_i, h_j))^2, and 1 / (BAND T) without a division
-            Tg = max(4.0 * hi * hi, 4.0 * hj * hj)
-            wn = 1.0 - far_weight(r2, Tg, (0.25 / BAND) * min(ihi * ihi, ihj * ihj))
             fr, _ = pair_gravity_select(r2, hi, ihi, hj, ihj)
-            T[0, k] += G_near * mj * wn * fr
+            T[0, k] += G_near * mj * near_share(r2, hi, ihi, hj, ihj) * fr
         T[1, k] = mj * (Ai * gi + 0.5 * visc * g) * (vr * ir)
         T[2, k] = vsp
 
@@ -494,10 +491,8 @@ def _near_phi_terms(B, nk, hi, ihi, t):
         r2 = B[0, k]
         hj = B[1, k]
         ihj = 1.0 / hj
-        Tg = max(4.0 * hi * hi, 4.0 * hj * hj)
-        wn = 1.0 - far_weight(r2, Tg, (0.25 / BAND) * min(ihi * ihi, ihj * ihj))
         _, phi = pair_gravity_select(r2, hi, ihi, hj, ihj)
-        t[0, k] = B[2, k] * wn * phi
+        t[0, k] = B[2, k] * near_share(r2, hi, ihi, hj, ihj) * phi
 
 
 def near_potential(xs, ms, hs, offsets, nbr, phi_out, i0, i1):

@@ -223,7 +223,8 @@ def _component_block(kernel, viscosity) -> str:
 
 
 #: the softening's scalar functions that every generated module carries
-_SOFTENING = ("_inner", "_outer", "_softened", "pair_gravity_select", "far_weight")
+_SOFTENING = ("_inner", "_outer", "_softened", "pair_gravity_select", "far_weight",
+              "near_share")
 
 
 def _softening_source() -> str:

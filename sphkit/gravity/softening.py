@@ -141,6 +141,14 @@ def far_weight(r2, T, kinv):
     return min(max((r2 - T) * kinv + 1.0, 0.0), 1.0)
 
 
+def near_share(r2, hi, ihi, hj, ihj):
+    """A pair's share in the near field, ``1 - far_weight``, from both
+    particles' h and 1/h: T = (2 max(h_i, h_j))^2 and 1 / (BAND T) without a
+    division (the compiled engine's loops, which sum the near field)."""
+    return 1.0 - far_weight(r2, max(4.0 * hi * hi, 4.0 * hj * hj),
+                            (0.25 / BAND) * min(ihi * ihi, ihj * ihj))
+
+
 def _softened(r, inv_r, h, ih):
     """``(f/r, phi)`` of :func:`pair_softening` for ``r``, ``1/r``, ``h``, ``1/h``,
     free of branches and divisions: each piece is evaluated and one selected
