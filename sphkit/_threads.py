@@ -5,7 +5,11 @@ neighbour search, the direct sum, the tree walk) is a numba function compiled
 with ``nogil=True`` whose last two arguments are an index range
 ``[lo, hi)``; :func:`run` splits ``[0, n)`` into chunks and calls the kernel
 on a pool of Python threads, which run it in parallel because it releases
-the GIL. Each item (a particle, a leaf, a group) writes only its own
+the GIL. The pool (:class:`_Pool`) hands each call to its threads with one
+lock per thread each way, no futures or queues: an empty threaded call
+costs 45-78 us on this project's 2-core VM instead of 102-117 us with
+``concurrent.futures.ThreadPoolExecutor`` (medians of 2000, in turns), and
+the default collision makes about six such calls per step. Each item (a particle, a leaf, a group) writes only its own
 outputs, so the results do not depend on the number of threads or on the
 chunks. The engine's passes cut their chunks by work (the neighbour
 lists' lengths), not by particle count: in a collision's debris a few
@@ -85,6 +89,76 @@ def threads() -> int:
     return n
 
 
+class _Pool:
+    """``n`` worker threads that each run the same job, handed over by locks.
+
+    Lighter than :class:`concurrent.futures.ThreadPoolExecutor` (no futures,
+    queues or condition variables per call): each worker blocks on its own
+    ``go`` lock, runs the job and releases its ``done`` lock. On this
+    project's 2-core VM a threaded call of an empty kernel took 70-210 us
+    with the executor (most of it the submit and the wait for the result).
+    One caller at a time (:func:`run` takes :attr:`busy`).
+    """
+
+    def __init__(self, n):
+        self.n = n
+        self.broken = False
+        self.busy = threading.Lock()
+        self.job = None
+        self.errors = [None] * n
+        self.go = [threading.Lock() for _ in range(n)]
+        self.done = [threading.Lock() for _ in range(n)]
+        for lock in self.go + self.done:
+            lock.acquire()
+        for w in range(n):
+            threading.Thread(target=self._loop, args=(w,), name=f"sphkit-{w}",
+                             daemon=True).start()
+
+    def _loop(self, w):
+        while True:
+            self.go[w].acquire()
+            job = self.job
+            if job is None:          # shut down
+                return
+            try:
+                job()
+            except BaseException as exc:  # handed to the caller
+                self.errors[w] = exc
+            finally:
+                self.done[w].release()
+
+    def call(self, job):
+        """Run ``job()`` on every worker and in the calling thread; returns when
+        all have finished, raising the first exception any of them raised."""
+        self.job = job
+        for lock in self.go:
+            lock.release()
+        first = None
+        try:
+            job()
+        except BaseException as exc:
+            first = exc
+        try:
+            for lock in self.done:
+                lock.acquire()
+        except BaseException:
+            # interrupted (Ctrl-C) while workers still run: their locks are now
+            # out of step, so this pool is never used again (its threads finish
+            # the chunk in hand and then wait forever, as daemons)
+            self.broken = True
+            raise
+        errors, self.errors = self.errors, [None] * self.n
+        self.job = None
+        for exc in [first] + errors:
+            if exc is not None:
+                raise exc
+
+    def shutdown(self):
+        self.job = None
+        for lock in self.go:
+            lock.release()
+
+
 def _forget_pool():
     """In a forked child: the parent's pool threads do not exist there."""
     global _pool, _pool_size, _lock
@@ -98,13 +172,15 @@ if hasattr(os, "register_at_fork"):
 
 
 def _get_pool(n):
+    """The pool of ``n`` worker threads (made anew when ``n`` changes)."""
     global _pool, _pool_size
     with _lock:
-        if _pool is None or _pool_size != n:
-            from concurrent.futures import ThreadPoolExecutor
-            if _pool is not None:
-                _pool.shutdown(wait=True)
-            _pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="sphkit")
+        if _pool is None or _pool_size != n or _pool.broken:
+            if _pool is not None and not _pool.broken:
+                old = _pool
+                with old.busy:         # let a call in flight finish first
+                    old.shutdown()
+            _pool = _Pool(n)
             _pool_size = n
         return _pool
 
@@ -148,10 +224,13 @@ def run(kernel, n: int, *args, nthreads: int | None = None, chunks_per_thread: i
                 kernel(*args, bounds[c], bounds[c + 1])
 
     pool = _get_pool(nt - 1)
-    # the calling thread works too: nt - 1 pool threads help it
-    futures = [pool.submit(take) for _ in range(nt - 1)]
+    if not pool.busy.acquire(blocking=False):
+        # another thread's call holds the pool (e.g. two simulations in one
+        # process): run here, on this thread alone (the same results)
+        kernel(*args, 0, n)
+        return
     try:
-        take()
+        # the calling thread works too: nt - 1 pool threads help it
+        pool.call(take)
     finally:
-        for f in futures:
-            f.result()
+        pool.busy.release()

@@ -393,7 +393,12 @@ class Simulation:
 
     def propose_dt(self):
         """The timestep policy applied to the last evaluation; raises on collapse."""
-        info = self.timestep.propose(self.last, movable=~self.particles.fixed)
+        fixed = self.particles.fixed
+        try:
+            info = self.timestep.propose(self.last, movable=~fixed if fixed.any() else None)
+        except NumericalError as e:
+            raise NumericalError(f"t = {self.t:.6g}: {e}", t=self.t, field=e.field,
+                                 indices=e.indices) from None
         if not info.dt >= self.timestep.dt_min:
             idx = [info.index] if info.index >= 0 else []
             raise TimestepCollapse(

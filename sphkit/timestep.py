@@ -7,12 +7,13 @@ constraint bound, so every run can say what limited it.
 from __future__ import annotations
 
 import abc
+import math
 from typing import ClassVar
 
 import attrs
 import numpy as np
 
-from .errors import ParameterError
+from .errors import NumericalError, ParameterError, format_indices
 
 __all__ = ["Constraint", "CFL", "ForceCriterion", "EnergyCriterion", "Approach",
            "TimestepPolicy", "StepInfo"]
@@ -60,9 +61,9 @@ class CFL(Constraint):
     C: float = attrs.field(default=0.3, validator=_courant)
 
     def per_particle(self, state):
-        vsig = state.vsig
+        # h > 0 and vsig >= 0 (finite): vsig = 0 gives inf, unconstrained
         with np.errstate(divide="ignore"):
-            return np.where(vsig > 0, self.C * state.h / np.where(vsig > 0, vsig, 1.0), np.inf)
+            return self.C * state.h / state.vsig
 
 
 @attrs.define(frozen=True)
@@ -74,9 +75,9 @@ class ForceCriterion(Constraint):
 
     def per_particle(self, state):
         amag = np.sqrt(np.einsum("ij,ij->i", state.a, state.a))
+        # h > 0 and a finite: a = 0 gives inf, unconstrained
         with np.errstate(divide="ignore"):
-            return np.where(amag > 0, self.C * np.sqrt(state.h / np.where(amag > 0, amag, 1.0)),
-                            np.inf)
+            return self.C * np.sqrt(state.h / amag)
 
 
 @attrs.define(frozen=True)
@@ -121,43 +122,56 @@ class Approach(Constraint):
     C: float = attrs.field(default=0.3, validator=_courant)
     _inv: np.ndarray = attrs.field(init=False, repr=False)
     _nb: int = attrs.field(init=False, repr=False)
+    _order: np.ndarray | None = attrs.field(init=False, repr=False)
+    _starts: np.ndarray = attrs.field(init=False, repr=False)
+    _sizes: np.ndarray = attrs.field(init=False, repr=False)
 
     def __attrs_post_init__(self):
-        # the bodies never change: label each particle by its body's index once
+        # the bodies never change: label each particle by its body's index, and
+        # group the particles body by body (no gather where they already are)
         labels, inv = np.unique(self.bodies, return_inverse=True)
-        object.__setattr__(self, "_inv", inv.reshape(-1))
+        inv = inv.reshape(-1)
+        order = np.argsort(inv, kind="stable")
+        sizes = np.bincount(inv, minlength=labels.size)
+        object.__setattr__(self, "_inv", inv)
         object.__setattr__(self, "_nb", labels.size)
+        object.__setattr__(self, "_order", None if np.all(order == np.arange(inv.size)) else order)
+        object.__setattr__(self, "_starts", np.concatenate([[0], np.cumsum(sizes)[:-1]]))
+        object.__setattr__(self, "_sizes", sizes)
 
     def per_particle(self, state):
         x, v, m, h = state.x, state.v, state.m, state.h
-        out = np.full(h.shape, np.inf)
-        if x is None or v is None or m is None:
-            return out
-        inv, nb = self._inv, self._nb
-        mass = np.bincount(inv, weights=m, minlength=nb)
-        com = np.stack([np.bincount(inv, weights=m * x[:, k], minlength=nb)
-                        for k in range(x.shape[1])], axis=1) / mass[:, None]
-        vel = np.stack([np.bincount(inv, weights=m * v[:, k], minlength=nb)
-                        for k in range(v.shape[1])], axis=1) / mass[:, None]
-        d2 = ((x - com[inv]) ** 2).sum(axis=1)
-        rad2 = np.zeros(nb)
-        np.maximum.at(rad2, inv, d2)
-        rad = np.sqrt(rad2)
+        if x is None or v is None or m is None or h.size == 0:
+            return np.full(h.shape, np.inf)
+        if self._order is not None:
+            x, v, m = x[self._order], v[self._order], m[self._order]
+        # per body (the particles grouped body by body): centre of mass,
+        # velocity and radius, the farthest particle from the centre
+        com, vel, rad = [], [], []
+        for a, k in zip(self._starts.tolist(), self._sizes.tolist()):
+            X, mk = x[a:a + k], m[a:a + k]
+            M = mk.sum()
+            c = (mk @ X) / M
+            com.append(c.tolist())
+            vel.append(((mk @ v[a:a + k]) / M).tolist())
+            D = X - c
+            rad.append(math.sqrt(float(np.einsum("ij,ij->i", D, D).max())))
         hmin = float(h.min())
-        dt_body = np.full(nb, np.inf)
+        nb = self._nb
+        dt_body = [math.inf] * nb
         for ia in range(nb):
             for ib in range(ia + 1, nb):
-                d = com[ib] - com[ia]
-                dist = float(np.sqrt(d @ d))
+                d = [b - a for a, b in zip(com[ia], com[ib])]
+                dist = math.sqrt(sum(c * c for c in d))
                 if dist == 0.0:
                     continue
-                closing = -float(d @ (vel[ib] - vel[ia])) / dist
+                closing = -sum(c * (b - a) for c, a, b in zip(d, vel[ia], vel[ib])) / dist
                 if closing <= 0.0:
                     continue
                 dt = self.C * max(dist - rad[ia] - rad[ib], hmin) / closing
                 dt_body[ia] = min(dt_body[ia], dt)
                 dt_body[ib] = min(dt_body[ib], dt)
-        return dt_body[inv]
+        return np.asarray(dt_body)[self._inv]
 
 
 def _default_constraints():
@@ -191,13 +205,24 @@ class TimestepPolicy:
                                  f"{self.dt_max!r}; expected 0 <= dt_min < dt_max")
 
     def propose(self, state, movable=None) -> StepInfo:
-        """The binding constraint's step for the current state."""
+        """The binding constraint's step for the current state.
+
+        A constraint that gives NaN for some particle (from a non-finite
+        input) raises :class:`~sphkit.errors.NumericalError` naming those
+        particles, rather than dropping out of the minimum.
+        """
         best = StepInfo(float(self.dt_max), "dt_max", -1)
         for c in self.constraints:
             dts = c.per_particle(state)
             if movable is not None:
                 dts = np.where(movable, dts, np.inf)
             k = int(np.argmin(dts))
+            if dts[k] != dts[k]:     # argmin stops at the first NaN
+                bad = np.flatnonzero(np.isnan(dts))
+                raise NumericalError(
+                    f"timestep constraint '{c.name}' gave dt = nan at particle(s) "
+                    f"{format_indices(bad)}; expected a step > 0 (non-finite h, vsig, a, u "
+                    "or du/dt in the last evaluation)", field="dt", indices=bad)
             if dts[k] < best.dt:
                 best = StepInfo(float(dts[k]), c.name, k)
         return best

@@ -231,6 +231,76 @@ def test_approach_constraint_unit():
     assert np.all(np.isinf(c.per_particle(S)))
 
 
+def _approach_reference(bodies, x, v, m, h, C):
+    """The close-encounter limit written out body pair by body pair."""
+    labels = sorted(set(bodies.tolist()))
+    out = np.full(len(m), np.inf)
+    stats = {}
+    for b in labels:
+        k = bodies == b
+        com = (m[k, None] * x[k]).sum(0) / m[k].sum()
+        vel = (m[k, None] * v[k]).sum(0) / m[k].sum()
+        stats[b] = (com, vel, np.sqrt(((x[k] - com) ** 2).sum(1)).max())
+    for ia, a in enumerate(labels):
+        for b in labels[ia + 1:]:
+            (ca, va, ra), (cb, vb, rb) = stats[a], stats[b]
+            d = cb - ca
+            dist = np.linalg.norm(d)
+            w = -d @ (vb - va) / dist
+            if w > 0:
+                dt = C * max(dist - ra - rb, h.min()) / w
+                for lab in (a, b):
+                    out[bodies == lab] = np.minimum(out[bodies == lab], dt)
+    return out
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_approach_constraint_interleaved_bodies(dim):
+    """Three bodies whose particles are interleaved (labels not grouped, not
+    0..n-1), two of them closing: the limit equals the pair-by-pair formula."""
+    from sphkit.timestep import Approach
+
+    seed = 11
+    rng = np.random.default_rng(seed)
+    print("seed", seed)
+    bodies = rng.permutation(np.repeat([7, -2, 40], [30, 20, 25]))
+    centre = {7: 0.0, -2: 5.0, 40: 12.0}
+    drift = {7: 1.0, -2: -1.5, 40: 3.0}      # 7 and -2 close; 40 runs away
+    x = rng.normal(scale=0.3, size=(bodies.size, dim))
+    v = rng.normal(scale=0.05, size=(bodies.size, dim))
+    for b in centre:
+        x[bodies == b, 0] += centre[b]
+        v[bodies == b, 0] += drift[b]
+
+    class S:
+        pass
+    S.x, S.v, S.m, S.h = x, v, rng.random(bodies.size) + 0.5, rng.random(bodies.size) * 0.05 + 0.01
+    dt = Approach(bodies, C=0.4).per_particle(S)
+    ref = _approach_reference(bodies, S.x, S.v, S.m, S.h, 0.4)
+    print("dt per body", {b: float(dt[bodies == b][0]) for b in centre})
+    assert np.isfinite(dt[bodies == 7]).all() and np.isfinite(dt[bodies == -2]).all()
+    np.testing.assert_allclose(dt, ref, rtol=1e-12)
+
+
+def test_timestep_nan_is_diagnosed():
+    """A NaN step from a constraint stops with the particle named, instead of
+    the constraint dropping out silently (argmin stops at a NaN)."""
+    from sphkit.errors import NumericalError
+    from sphkit.timestep import TimestepPolicy
+
+    class S:
+        h = np.full(4, 0.1)
+        vsig = np.array([1.0, 2.0, np.nan, 0.5])
+        a = np.zeros((4, 3))
+        u = np.ones(4)
+        dudt = np.zeros(4)
+    with pytest.raises(NumericalError, match=r"'cfl' gave dt = nan at particle\(s\) \[2\]"):
+        TimestepPolicy().propose(S)
+    S.vsig = np.array([1.0, 2.0, 0.0, 0.5])   # vsig = 0: unconstrained, not an error
+    info = TimestepPolicy().propose(S)
+    assert (info.constraint, info.index) == ("cfl", 1) and info.dt == pytest.approx(0.015)
+
+
 def test_euler_on_toro3_error_is_suspect_leapfrog_ok():
     """Forward Euler on Toro's blast conserves energy well enough (drift < 1 %) but
     its density error is 3.4x the leapfrog's at the same resolution: the

@@ -207,6 +207,44 @@ def test_threads_share_work_by_cost_and_cover_every_item_once():
     assert max(cost[hi] - cost[lo] for lo, hi in seen) == work[0:125].sum()
 
 
+def test_thread_pool_errors_and_concurrent_callers():
+    """sphkit._threads.run: an exception in any chunk is raised to the caller
+    and the pool keeps working; callers on several Python threads at once
+    (two simulations in one process) each get every item done exactly once."""
+    import threading
+
+    import numba
+
+    from sphkit import _threads
+
+    @numba.njit(nogil=True)
+    def bump(a, lo, hi):
+        for i in range(lo, hi):
+            if a[i] < 0:
+                raise ValueError("negative item")
+            a[i] += 1.0
+
+    a = np.zeros(4000)
+    a[3999] = -1.0                      # in the last chunk
+    with pytest.raises(ValueError, match="negative item"):
+        _threads.run(bump, a.size, a, nthreads=2)
+    a[:] = 0.0
+    _threads.run(bump, a.size, a, nthreads=2)
+    assert np.all(a == 1.0)
+    arrays = [np.zeros(20000) for _ in range(4)]
+
+    def many(x):
+        for _ in range(50):
+            _threads.run(bump, x.size, x, nthreads=2)
+
+    callers = [threading.Thread(target=many, args=(x,)) for x in arrays]
+    for t in callers:
+        t.start()
+    for t in callers:
+        t.join()
+    assert all(np.all(x == 50.0) for x in arrays)
+
+
 def test_bit_identical_for_any_thread_count_with_skewed_lists():
     """A dense clump in a sparse halo (a few particles with hundreds of
     neighbours): the work-balanced chunks differ with the thread count, the

@@ -412,6 +412,15 @@ def test_bad_particle_values():
     x[3, 1] = np.nan
     with pytest.raises(ParticleError, match=r"\[3\]"):
         DirectGravity().accelerations(x, np.ones(6), np.ones(6))
+    x[3, 1] = 0.0
+    # each bad value alone, where a minimum or a sum alone would miss it
+    for field, k, value in (("m", 1, np.nan), ("m", 5, -1e-30), ("m", 0, np.inf),
+                            ("h", 3, np.nan), ("h", 2, np.inf), ("h", 5, 0.0)):
+        arrays = {"m": np.ones(6), "h": np.ones(6)}
+        arrays[field][k] = value
+        with pytest.raises(ParticleError, match=rf"at particles \[{k}\]") as info:
+            DirectGravity().accelerations(x, arrays["m"], arrays["h"])
+        assert info.value.field == field, (field, k, value)
 
 
 def test_softening_length_scale_matches_kernel_support():

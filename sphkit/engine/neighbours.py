@@ -33,8 +33,16 @@ Method
    lattice sphere, before the halving), each for less. On the default
    collision's state at t = 25 (1200 particles, about 1150 candidates per
    particle, 192 entries) the halving took the search from 6.9-7.4 to
-   4.2-5.6 ms on one thread and from 4.0-4.5 to 3.3-4.7 ms on two (the
-   transposition, about 0.6 ms, is serial). Periodic boxes and 1D/2D
+   4.2-5.6 ms on one thread and from 4.0-4.5 to 3.3-4.7 ms on two. The
+   transposition runs in one chunk of particles per thread: each chunk
+   counts its entries in every later row (:func:`_lower_counts`), a serial
+   prefix over rows and chunks gives each chunk where its entries start
+   (:func:`_lower_starts`), and each chunk writes them (:func:`_merge`);
+   the lists do not depend on the chunks. On that state it took 1.1 ms
+   serially (0.35 counting, 0.75 merging); threaded, ``build_lists`` on two
+   threads went from a median of 4.67 to 4.22 ms (200 calls each,
+   interleaved), and from 954 to 860 ms on a 2 x 10^5 collision's state
+   (8 calls each). Periodic boxes and 1D/2D
    use the general loop, which tests every pair from both sides; both
    give the same lists, in the same order.
 
@@ -59,7 +67,7 @@ import math
 
 import numpy as np
 
-from .._threads import run
+from .._threads import run, threads
 
 
 __all__ = ["NeighbourLists", "build_lists", "morton_order", "max_displacement"]
@@ -282,33 +290,51 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
             counts[i] = c
 
 
-def _lower_counts(up_off, up_nbr, up_cnt, low):
-    """``low[j]``: how many particles i < j list j in their upper lists."""
+def _lower_counts(up_off, up_nbr, up_cnt, bounds, low, c0, c1):
+    """``low[c, j]``: how many particles i < j of chunk ``c`` (``bounds[c] <= i
+    < bounds[c + 1]``) list j in their upper lists, for chunks ``c0:c1``."""
     n = up_cnt.shape[0]
-    for j in range(n):
-        low[j] = 0
-    for i in range(n):
-        a = up_off[i]
-        for k in range(up_cnt[i]):
-            low[up_nbr[a + k]] += 1
+    for c in range(c0, c1):
+        for j in range(n):
+            low[c, j] = 0
+        for i in range(bounds[c], bounds[c + 1]):
+            a = up_off[i]
+            for k in range(up_cnt[i]):
+                low[c, up_nbr[a + k]] += 1
 
 
-def _merge(up_off, up_nbr, up_cnt, offsets, nbr):
-    """The symmetric lists from the upper ones: each row holds its lower list
-    (every i < j that listed j, filled in increasing i) and then its upper
-    list (copied), so that it ascends, as the general search's lists do."""
-    n = up_cnt.shape[0]
-    cur = np.empty(n, dtype=np.int64)
+def _lower_starts(up_cnt, low, offsets):
+    """The final lists' ``offsets`` from the upper and per-chunk lower counts,
+    and ``low[c, j]`` turned into where chunk c's entries of row j start:
+    after the earlier chunks' (so that each lower list ascends)."""
+    nc, n = low.shape
+    offsets[0] = 0
     for j in range(n):
-        cur[j] = offsets[j]
-    for i in range(n):
-        a = up_off[i]
-        b = offsets[i + 1] - up_cnt[i]
-        for k in range(up_cnt[i]):
-            j = up_nbr[a + k]
-            nbr[b + k] = j
-            nbr[cur[j]] = i
-            cur[j] += 1
+        s = offsets[j]
+        for c in range(nc):
+            k = low[c, j]
+            low[c, j] = s
+            s += k
+        offsets[j + 1] = s + up_cnt[j]
+
+
+def _merge(up_off, up_nbr, up_cnt, offsets, start, bounds, nbr, c0, c1):
+    """The symmetric lists from the upper ones, for the particles of chunks
+    ``c0:c1``: each row holds its lower list (every i < j that listed j, in
+    increasing i) and then its upper list (copied), so that it ascends, as
+    the general search's lists do. Chunk c writes its own rows' upper lists
+    and, from ``start[c]`` on (:func:`_lower_starts`), its particles'
+    entries in the later rows' lower lists: the chunks write disjoint
+    entries, and the lists do not depend on the chunks."""
+    for c in range(c0, c1):
+        for i in range(bounds[c], bounds[c + 1]):
+            a = up_off[i]
+            b = offsets[i + 1] - up_cnt[i]
+            for k in range(up_cnt[i]):
+                j = up_nbr[a + k]
+                nbr[b + k] = j
+                nbr[start[c, j]] = i
+                start[c, j] += 1
 
 
 def _compact(cap_offsets, nbr_cap, offsets, nbr):
@@ -353,14 +379,14 @@ def _compiled():
         _gap = ser(_gap)
         _candidates = ser(_candidates)
         _buffers = ser(_buffers)
-        # only the search itself is threaded (sphkit._threads, over leaf
-        # ranges): the O(N) helpers run serially, which costs milliseconds at
-        # 10^6 particles
+        # the search (sphkit._threads, over leaf ranges) and the open 3D
+        # search's transposition (over chunks of particles) are threaded; the
+        # O(N) helpers run serially, which costs milliseconds at 10^6 particles
         _K = types.SimpleNamespace(keys=ser(_morton_keys), boxes=ser(_leaf_boxes),
                                    leaf_pass=thr(_leaf_pass),
                                    leaf_pass3=thr(_leaf_pass_open3), disp=ser(_max_displacement),
-                                   compact=ser(_compact), lower=ser(_lower_counts),
-                                   merge=ser(_merge))
+                                   compact=ser(_compact), lower=thr(_lower_counts),
+                                   starts=ser(_lower_starts), merge=thr(_merge))
     return _K
 
 
@@ -435,6 +461,7 @@ def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None,
     """
     k = _compiled()
     n, d = xs.shape
+    nt = threads() if nthreads is None else int(nthreads)
     R = np.ascontiguousarray(R, dtype=float)
     nleaf = max(1, (n + leaf_size - 1) // leaf_size)
     nl2 = 1
@@ -457,11 +484,18 @@ def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None,
     def finish(room_offsets, room):
         """The final lists from what the search wrote into ``room``."""
         if half:
-            low = np.empty(n, dtype=np.int64)
-            k.lower(room_offsets, room, counts, low)
-            np.cumsum(counts + low, out=offsets[1:])
+            # the transposition in one chunk of particles per thread, cut by
+            # their upper lists' lengths (the lists do not depend on the chunks)
+            nc = max(1, min(nt, n // 64))
+            up = np.zeros(n + 1, dtype=np.int64)
+            np.cumsum(counts, out=up[1:])
+            bounds = np.searchsorted(up, up[-1] * np.arange(nc + 1) / nc).astype(np.int64)
+            bounds[0], bounds[-1] = 0, n
+            low = np.empty((nc, n), dtype=np.int64)
+            run(k.lower, nc, room_offsets, room, counts, bounds, low, nthreads=nt)
+            k.starts(counts, low, offsets)
             nbr = np.empty(int(offsets[-1]), dtype=np.int32)
-            k.merge(room_offsets, room, counts, offsets, nbr)
+            run(k.merge, nc, room_offsets, room, counts, offsets, low, bounds, nbr, nthreads=nt)
         else:
             np.cumsum(counts, out=offsets[1:])
             nbr = np.empty(int(offsets[-1]), dtype=np.int32)

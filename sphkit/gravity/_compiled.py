@@ -7,6 +7,7 @@ here for scalar use; the compiled code is cached on disk.
 """
 from __future__ import annotations
 
+import functools
 import math
 import types
 
@@ -72,14 +73,22 @@ def direct_sum(xs, ms, hs, far_only=False):
     S = _table(xs, ms, hs)
     B = _tile_size(n)
     nb = (n + B - 1) // B
-    TI, TJ = np.triu_indices(nb)
-    # the big off-diagonal tiles first, so that the threads finish together
-    order = np.argsort(TI == TJ, kind="stable")
-    TI, TJ = TI[order].astype(np.int64), TJ[order].astype(np.int64)
+    TI, TJ = _tiles(nb)
     P = np.empty((nb, 4, n))        # P[J, :, i]: the share of block J in particle i
     run(_direct_tiles, TI.size, S, TI, TJ, B, bool(far_only), P)
     tot = P.sum(axis=0) if nb > 1 else P[0]
     return np.ascontiguousarray(tot[:3].T), np.ascontiguousarray(tot[3])
+
+
+@functools.lru_cache(maxsize=8)
+def _tiles(nb):
+    """The tiles ``(TI, TJ)``, ``TI <= TJ``, of ``nb`` blocks: the big
+    off-diagonal ones first, so that the threads finish together. (Cached:
+    building them costs ~0.1 ms, as much as a tile's work.)"""
+    TI, TJ = np.triu_indices(nb)
+    order = np.argsort(TI == TJ, kind="stable")
+    TI, TJ = TI[order].astype(np.int64), TJ[order].astype(np.int64)
+    return TI, TJ
 
 
 def _table(xs, ms, hs):

@@ -1,6 +1,8 @@
 """The direct softened sum: the exact (O(N^2), chunked) gravity reference."""
 from __future__ import annotations
 
+import functools
+
 import attrs
 import numpy as np
 
@@ -30,17 +32,29 @@ def _check_inputs(owner: str, x, m, h):
     if bad.size:
         raise ParticleError(f"{owner}: non-finite positions x at particles "
                             f"{format_indices(bad)}", field="x", indices=bad)
-    bad = np.flatnonzero(~(np.isfinite(m) & (m >= 0)))
+    # the cheap tests first (a NaN minimum fails them): the search by particle
+    # only when they fail
+    ok = n == 0 or (float(m.min()) >= 0 and float(h.min()) > 0 and all_finite(m)
+                    and all_finite(h))
+    bad = np.zeros(0, dtype=np.int64) if ok else np.flatnonzero(~(np.isfinite(m) & (m >= 0)))
     if bad.size:
         raise ParticleError(f"{owner}: masses m = {m[bad[:8]].tolist()} at particles "
                             f"{format_indices(bad)}; expected finite and >= 0",
                             field="m", indices=bad)
-    bad = np.flatnonzero(~(np.isfinite(h) & (h > 0)))
+    bad = np.zeros(0, dtype=np.int64) if ok else np.flatnonzero(~(np.isfinite(h) & (h > 0)))
     if bad.size:
         raise ParticleError(f"{owner}: softening lengths h = {h[bad[:8]].tolist()} at particles "
                             f"{format_indices(bad)}; expected finite and > 0",
                             field="h", indices=bad)
     return x, m, h
+
+
+@functools.lru_cache(maxsize=1)
+def _numba_installed() -> bool:
+    """Whether numba can be imported (looked up once: the lookup costs ~0.1 ms,
+    and the solver asks at every call)."""
+    import importlib.util
+    return importlib.util.find_spec("numba") is not None
 
 
 # ----------------------------------------------------------------------
@@ -127,8 +141,7 @@ class DirectGravity(Gravity):
     def compiled(self) -> bool:
         """Whether :meth:`accelerations` runs the compiled loop."""
         if self.engine == "auto":
-            import importlib.util
-            return importlib.util.find_spec("numba") is not None
+            return _numba_installed()
         return self.engine == "compiled"
 
     def accelerations(self, x, m, h, far_only=False):
