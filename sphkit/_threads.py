@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import os
 import threading
+import weakref
 
 from .errors import ParameterError
 
@@ -41,6 +42,9 @@ _wanted: int | None = None
 _pool = None
 _pool_size = 0
 _lock = threading.Lock()
+#: the chunks of the last call with ``cost``: (weak reference to the cost
+#: array, n, chunks, bounds)
+_last_cut = (None, 0, 0, None)
 
 
 def max_threads() -> int:
@@ -209,11 +213,23 @@ def run(kernel, n: int, *args, nthreads: int | None = None, chunks_per_thread: i
         return
     k = min(n, nt * chunks_per_thread)
     if cost is not None and cost[n] > cost[0]:
-        import numpy as np
-        total = float(cost[n] - cost[0])
-        marks = cost[0] + total * np.arange(k + 1) / k
-        bounds = np.searchsorted(cost[:n + 1], marks).tolist()
-        bounds[0], bounds[-1] = 0, n
+        global _last_cut
+        last = _last_cut
+        if last[0] is not None and last[0]() is cost and last[1] == n and last[2] == k:
+            # the same cost array again (the density and force passes over one
+            # set of lists): the same chunks; were the array changed in place
+            # since, the chunks would only balance worse, the results the same
+            bounds = last[3]
+        else:
+            import numpy as np
+            total = float(cost[n] - cost[0])
+            marks = cost[0] + total * np.arange(k + 1) / k
+            bounds = np.searchsorted(cost[:n + 1], marks).tolist()
+            bounds[0], bounds[-1] = 0, n
+            try:
+                _last_cut = (weakref.ref(cost), n, k, bounds)   # (not kept alive here)
+            except TypeError:                                   # a list, say
+                _last_cut = (None, 0, 0, None)
     else:
         bounds = [n * c // k for c in range(k + 1)]
     chunks = iter(range(k))          # shared: each thread takes the next chunk
