@@ -337,6 +337,37 @@ def test_neighbour_lists_equal_brute_force(dim, periodic):
             assert np.array_equal(lists.nbr[lists.offsets[i]:lists.offsets[i + 1]], want[i])
 
 
+@pytest.mark.parametrize("dim,periodic", [(3, False), (2, True)])
+def test_neighbour_lists_for_any_leaf_size_and_threads(dim, periodic):
+    """The candidate search walks the tree once per group of leaves
+    (GROUP_LEVELS) and keeps each leaf's own candidates: against brute force
+    for leaves of 1 to 64 particles (groups from 16 to 1024 particles, cut by
+    the threads' chunks anywhere), on one and two threads."""
+    from sphkit.engine.neighbours import GROUP_LEVELS, build_lists, morton_order
+
+    seed = 71 + dim
+    print(f"seed {seed}, GROUP_LEVELS {GROUP_LEVELS}")
+    rng = np.random.default_rng(seed)
+    n = 2500
+    x = rng.random((n, dim)) ** 3
+    R = 0.2 * np.exp(rng.uniform(0.0, np.log(20.0), n)) * (1.0 / n) ** (1.0 / dim)
+    per = np.full(dim, periodic)
+    o = morton_order(x)
+    xs, Rs = np.ascontiguousarray(x[o]), R[o]
+    d = xs[:, None, :] - xs[None, :, :]
+    if periodic:
+        d -= np.round(d)
+    near = (d ** 2).sum(-1) < np.maximum(Rs[:, None], Rs[None, :]) ** 2
+    np.fill_diagonal(near, False)
+    want = np.flatnonzero(near.ravel())
+    for leaf_size in (1, 3, 16, 64):
+        for nt in (1, 2):
+            lists = build_lists(xs, Rs, per, np.ones(dim), leaf_size=leaf_size, nthreads=nt)
+            rows = np.repeat(np.arange(n), np.diff(lists.offsets))
+            got = rows * n + lists.nbr          # ascending within each row too
+            assert np.array_equal(got, want), (leaf_size, nt)
+
+
 def test_neighbour_lists_on_extreme_sets():
     """The open 3D search against brute force where its buffers hit their
     edges: one particle, fewer than a leaf, all positions equal, a block of

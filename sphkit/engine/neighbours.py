@@ -12,8 +12,19 @@ Method
    implicit binary tree over the leaves (heap numbering, node 1 the root,
    leaf ``k`` at node ``n_leaf2 + k``) carries per node the tight bounding
    box of its particles and the largest search radius :math:`R_{max}` in it.
-3. Each leaf walks the tree and keeps the leaves whose box comes closer than
-   :math:`\max(R_{max}^{leaf}, R_{max}^{node})`; each of its particles then
+3. Each leaf finds the leaves whose box comes closer than
+   :math:`\max(R_{max}^{leaf}, R_{max}^{node})`: the 16 leaves under one
+   node :data:`GROUP_LEVELS` levels up walk the tree once, with that
+   node's box and largest radius (a superset of each one's candidates),
+   and each keeps from it the leaves that pass its own test
+   (:func:`_leaf_candidates`), which are exactly those, in the same
+   order, that a walk of its own would find. One leaf walking alone took a
+   third of the search's time at 2 x 10^5 particles; build_lists on one
+   thread, the walk per leaf against per 16 leaves, interleaved in one
+   process: 4.46 -> 3.69 ms (median of 150) on the default collision's state
+   at t = 25 and 1092 -> 853 ms (median of 6) on a 2 x 10^5 collision's
+   state; on two threads 4.65 -> 4.40 ms and 816 -> 618 ms (groups of 4 and
+   8 leaves and of 32 were close behind or between). Each of its particles then
    tests the particles of those leaves and keeps ``j`` when
    :math:`r_{ij} < \max(R_i, R_j)`, the symmetric criterion that lets
    either particle of a pair see the other (grad-h schemes need it; the
@@ -128,10 +139,13 @@ def _gap(alo, ahi, blo, bhi, per, L):
     return g
 
 
-def _candidates(leaf, lo, hi, rmax, nl2, per, L, open3):
-    """Leaves whose box comes within max(R_leaf, R_node) of this leaf's box."""
+def _candidates(me, lo, hi, rmax, nl2, per, L, open3):
+    """Leaves whose box comes within max(R_me, R_leaf) of node ``me``'s box, in
+    leaf order: for a leaf (``me = nl2 + leaf``) its candidates; for an
+    ancestor of several leaves a superset of each one's (its box holds
+    theirs, its largest R bounds theirs), which :func:`_leaf_candidates`
+    filters."""
     d = lo.shape[1]
-    me = nl2 + leaf
     cap = 64
     out = np.empty(cap, dtype=np.int64)
     cnt = 0
@@ -173,14 +187,63 @@ def _candidates(leaf, lo, hi, rmax, nl2, per, L, open3):
     return out[:cnt]
 
 
+#: leaves per walk of the candidate search: the leaves under one node
+#: GROUP_LEVELS above them walk the tree once, with that node's box, and each
+#: keeps its own candidates from the walk's superset (the same test as a walk
+#: of its own at the leaves: the same candidates, in the same order)
+GROUP_LEVELS = 4
+
+
+def _group_levels(nl2):
+    """:data:`GROUP_LEVELS`, fewer where the tree is not that deep."""
+    gl = GROUP_LEVELS
+    while gl > 0 and (nl2 >> gl) == 0:
+        gl -= 1
+    return gl
+
+
+def _leaf_candidates(leaf, group, sup, lo, hi, rmax, nl2, per, L, open3):
+    """The candidates of ``leaf`` (those of :func:`_candidates` for the leaf
+    itself) from ``sup``, the candidates of ``group``, an ancestor node."""
+    if group == nl2 + leaf:
+        return sup
+    d = lo.shape[1]
+    me = nl2 + leaf
+    ra = rmax[me]
+    out = np.empty(sup.shape[0], dtype=np.int64)
+    cnt = 0
+    for q in range(sup.shape[0]):
+        nd = nl2 + sup[q]
+        reach = max(ra, rmax[nd])
+        s = 0.0
+        if open3:
+            for k in range(3):
+                g = max(lo[nd, k] - hi[me, k], lo[me, k] - hi[nd, k], 0.0)
+                s += g * g
+        else:
+            for k in range(d):
+                g = _gap(lo[me, k], hi[me, k], lo[nd, k], hi[nd, k], per[k], L[k])
+                s += g * g
+        if s < reach * reach:
+            out[cnt] = sup[q]
+            cnt += 1
+    return out[:cnt]
+
+
 def _leaf_pass(xs, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, offsets, nbr, counts, fill,
                leaf0, leaf1):
     """Search of the leaves ``leaf0:leaf1`` (threaded over leaf ranges): the
     general loop, any dimension, periodic axes by minimum image (an open 3D
     box runs :func:`_leaf_pass_open3`)."""
     n, d = xs.shape
+    gl = _group_levels(nl2)
+    group = -1
+    sup = np.empty(0, dtype=np.int64)
     for leaf in range(leaf0, leaf1):
-        cand = _candidates(leaf, lo, hi, rmax, nl2, per, L, False)
+        if (nl2 + leaf) >> gl != group:
+            group = (nl2 + leaf) >> gl
+            sup = _candidates(group, lo, hi, rmax, nl2, per, L, False)
+        cand = _leaf_candidates(leaf, group, sup, lo, hi, rmax, nl2, per, L, False)
         for i in range(leaf * leaf_size, min(n, (leaf + 1) * leaf_size)):
             Ri = R[i]
             c = 0
@@ -236,8 +299,14 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
     n = X.shape[0]
     cap = 1024
     C, CI, flag, hits = _buffers(cap)
+    gl = _group_levels(nl2)
+    group = -1
+    sup = np.empty(0, dtype=np.int64)
     for leaf in range(leaf0, leaf1):
-        cand = _candidates(leaf, lo, hi, rmax, nl2, per, L, True)
+        if (nl2 + leaf) >> gl != group:
+            group = (nl2 + leaf) >> gl
+            sup = _candidates(group, lo, hi, rmax, nl2, per, L, True)
+        cand = _leaf_candidates(leaf, group, sup, lo, hi, rmax, nl2, per, L, True)
         s0 = leaf * leaf_size
         s1 = min(n, s0 + leaf_size)
         m = 0
@@ -375,9 +444,11 @@ def _compiled():
 
         thr = numba.njit(cache=True, nogil=True)
         ser = numba.njit(cache=True)
-        global _gap, _candidates, _buffers
+        global _gap, _candidates, _leaf_candidates, _group_levels, _buffers
         _gap = ser(_gap)
         _candidates = ser(_candidates)
+        _leaf_candidates = ser(_leaf_candidates)
+        _group_levels = ser(_group_levels)
         _buffers = ser(_buffers)
         # the search (sphkit._threads, over leaf ranges) and the open 3D
         # search's transposition (over chunks of particles) are threaded; the
