@@ -9,7 +9,12 @@ the GIL. The pool (:class:`_Pool`) hands each call to its threads with one
 lock per thread each way, no futures or queues: an empty threaded call
 costs 45-78 us on this project's 2-core VM instead of 102-117 us with
 ``concurrent.futures.ThreadPoolExecutor`` (medians of 2000, in turns), and
-the default collision makes about six such calls per step. Each item (a particle, a leaf, a group) writes only its own
+the default collision makes about six such calls per step. There is one
+pool per thread count, kept once made, so that callers on several Python
+threads with different counts never find their pool shut down; a caller
+that finds its pool busy (another thread's call, or a kernel calling
+:func:`run` again) runs the kernel on its own thread, with the same
+results. Each item (a particle, a leaf, a group) writes only its own
 outputs, so the results do not depend on the number of threads or on the
 chunks. The engine's passes cut their chunks by work (the neighbour
 lists' lengths), not by particle count: in a collision's debris a few
@@ -39,8 +44,10 @@ from .errors import ParameterError
 __all__ = ["set_threads", "threads", "max_threads", "run"]
 
 _wanted: int | None = None
-_pool = None
-_pool_size = 0
+#: the pools by number of worker threads: made on first use and kept (a few
+#: daemon threads each), so that a caller never finds its pool shut down by
+#: another thread's call with another thread count
+_pools: dict = {}
 _lock = threading.Lock()
 #: the chunks of the last call with ``cost``: (weak reference to the cost
 #: array, n, chunks, bounds)
@@ -101,7 +108,8 @@ class _Pool:
     ``go`` lock, runs the job and releases its ``done`` lock. On this
     project's 2-core VM a threaded call of an empty kernel took 70-210 us
     with the executor (most of it the submit and the wait for the result).
-    One caller at a time (:func:`run` takes :attr:`busy`).
+    One caller at a time (:func:`run` takes :attr:`busy`; a second caller
+    meanwhile, or a kernel calling :func:`run` again, runs on its own thread).
     """
 
     def __init__(self, n):
@@ -157,17 +165,11 @@ class _Pool:
             if exc is not None:
                 raise exc
 
-    def shutdown(self):
-        self.job = None
-        for lock in self.go:
-            lock.release()
-
 
 def _forget_pool():
     """In a forked child: the parent's pool threads do not exist there."""
-    global _pool, _pool_size, _lock
-    _pool = None
-    _pool_size = 0
+    global _pools, _lock
+    _pools = {}
     _lock = threading.Lock()
 
 
@@ -176,17 +178,13 @@ if hasattr(os, "register_at_fork"):
 
 
 def _get_pool(n):
-    """The pool of ``n`` worker threads (made anew when ``n`` changes)."""
-    global _pool, _pool_size
+    """The pool of ``n`` worker threads (made on first use; a pool whose call
+    was interrupted is replaced)."""
     with _lock:
-        if _pool is None or _pool_size != n or _pool.broken:
-            if _pool is not None and not _pool.broken:
-                old = _pool
-                with old.busy:         # let a call in flight finish first
-                    old.shutdown()
-            _pool = _Pool(n)
-            _pool_size = n
-        return _pool
+        pool = _pools.get(n)
+        if pool is None or pool.broken:
+            pool = _pools[n] = _Pool(n)
+        return pool
 
 
 def run(kernel, n: int, *args, nthreads: int | None = None, chunks_per_thread: int = 4,

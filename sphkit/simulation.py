@@ -393,12 +393,7 @@ class Simulation:
 
     def propose_dt(self):
         """The timestep policy applied to the last evaluation; raises on collapse."""
-        fixed = self.particles.fixed
-        try:
-            info = self.timestep.propose(self.last, movable=~fixed if fixed.any() else None)
-        except NumericalError as e:
-            raise NumericalError(f"t = {self.t:.6g}: {e}", t=self.t, field=e.field,
-                                 indices=e.indices) from None
+        info = self._propose()
         if not info.dt >= self.timestep.dt_min:
             idx = [info.index] if info.index >= 0 else []
             raise TimestepCollapse(
@@ -408,11 +403,21 @@ class Simulation:
                 dt=info.dt, indices=idx)
         return info
 
+    def _propose(self):
+        """The policy's step for the last evaluation (fixed particles left
+        out), its errors dated."""
+        fixed = self.particles.fixed
+        try:
+            return self.timestep.propose(self.last, movable=~fixed if fixed.any() else None)
+        except NumericalError as e:
+            raise NumericalError(f"t = {self.t:.6g}: {e}", t=self.t, field=e.field,
+                                 indices=e.indices) from None
+
     def end_step(self, t, dt, info, steps: int = 1):
         """Guards and bookkeeping after a step."""
         if info.constraint == "fixed" and self.last is not None:
             # a fixed step is not limited by the policy; record how far it exceeds it
-            advice = self.timestep.propose(self.last, movable=~self.particles.fixed).dt
+            advice = self._propose().dt
             if advice > 0:
                 self._fixed_over = max(self._fixed_over, dt / advice)
         self.t = t
@@ -663,7 +668,7 @@ class Simulation:
         dt = getattr(self.integrator, "dt", None)
         if dt is None or self.last is None:
             return None
-        advice = self.timestep.propose(self.last, movable=~self.particles.fixed).dt
+        advice = self._propose().dt
         return float(dt / advice) if advice > 0 else None
 
     def _record(self, report, c0):

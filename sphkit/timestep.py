@@ -62,7 +62,8 @@ class CFL(Constraint):
 
     def per_particle(self, state):
         # h > 0 and vsig >= 0 (finite): vsig = 0 gives inf, unconstrained
-        with np.errstate(divide="ignore"):
+        # (0 / 0 or a NaN gives NaN, which the policy reports)
+        with np.errstate(divide="ignore", invalid="ignore"):
             return self.C * state.h / state.vsig
 
 
@@ -76,7 +77,7 @@ class ForceCriterion(Constraint):
     def per_particle(self, state):
         amag = np.sqrt(np.einsum("ij,ij->i", state.a, state.a))
         # h > 0 and a finite: a = 0 gives inf, unconstrained
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):
             return self.C * np.sqrt(state.h / amag)
 
 
@@ -143,6 +144,9 @@ class Approach(Constraint):
         x, v, m, h = state.x, state.v, state.m, state.h
         if x is None or v is None or m is None or h.size == 0:
             return np.full(h.shape, np.inf)
+        if h.size != self._inv.size:
+            raise ParameterError(f"Approach: {self._inv.size} body labels for {h.size} "
+                                 "particles; expected one label per particle")
         if self._order is not None:
             x, v, m = x[self._order], v[self._order], m[self._order]
         # per body (the particles grouped body by body): centre of mass,
@@ -221,8 +225,8 @@ class TimestepPolicy:
                 bad = np.flatnonzero(np.isnan(dts))
                 raise NumericalError(
                     f"timestep constraint '{c.name}' gave dt = nan at particle(s) "
-                    f"{format_indices(bad)}; expected a step > 0 (non-finite h, vsig, a, u "
-                    "or du/dt in the last evaluation)", field="dt", indices=bad)
+                    f"{format_indices(bad)}; expected a step > 0 (a non-finite h, vsig, a, "
+                    "u or du/dt, or h = 0, in the last evaluation)", field="dt", indices=bad)
             if dts[k] < best.dt:
                 best = StepInfo(float(dts[k]), c.name, k)
         return best

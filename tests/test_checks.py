@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -299,6 +300,24 @@ def test_timestep_nan_is_diagnosed():
     S.vsig = np.array([1.0, 2.0, 0.0, 0.5])   # vsig = 0: unconstrained, not an error
     info = TimestepPolicy().propose(S)
     assert (info.constraint, info.index) == ("cfl", 1) and info.dt == pytest.approx(0.015)
+    S.h = np.array([0.1, 0.1, 0.0, 0.1])        # h = 0 with vsig = 0: 0 / 0, named, no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(NumericalError, match=r"\[2\]"):
+            TimestepPolicy().propose(S)
+
+
+def test_approach_needs_one_label_per_particle():
+    from sphkit.errors import ParameterError
+    from sphkit.timestep import Approach
+
+    class S:
+        x = np.zeros((5, 3))
+        v = np.zeros((5, 3))
+        m = np.ones(5)
+        h = np.ones(5)
+    with pytest.raises(ParameterError, match="4 body labels for 5 particles"):
+        Approach([0, 0, 1, 1]).per_particle(S)
 
 
 def test_euler_on_toro3_error_is_suspect_leapfrog_ok():

@@ -245,6 +245,60 @@ def test_thread_pool_errors_and_concurrent_callers():
     assert all(np.all(x == 50.0) for x in arrays)
 
 
+def test_thread_pool_callers_with_other_thread_counts_and_nesting():
+    """Callers asking for different thread counts at once (each count has a
+    pool of its own: none is shut down under another caller), and a kernel
+    that calls run() again, with the same or another count, finish with
+    every item done once."""
+    import sys
+    import threading
+
+    from sphkit import _threads
+
+    def bump(a, lo, hi):                 # a Python kernel: switches threads often
+        a[lo:hi] += 1.0
+
+    arrays = [np.zeros(64) for _ in range(3)]
+    errors = []
+
+    def many(x, nt):
+        try:
+            for _ in range(300):
+                _threads.run(bump, x.size, x, nthreads=nt)
+        except Exception as exc:         # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)
+    try:
+        callers = [threading.Thread(target=many, args=(x, nt))
+                   for x, nt in zip(arrays, (2, 3, 4))]
+        for t in callers:
+            t.start()
+        for t in callers:
+            t.join(timeout=120)
+        assert not any(t.is_alive() for t in callers), "a caller hung"
+    finally:
+        sys.setswitchinterval(old)
+    assert not errors, errors
+    assert all(np.all(x == 300.0) for x in arrays)
+
+    outer = np.zeros(8)
+    inner = np.zeros(100)
+
+    def nested(lo, hi):
+        for _ in range(lo, hi):
+            _threads.run(bump, inner.size, inner, nthreads=2)
+            _threads.run(bump, inner.size, inner, nthreads=3)
+        outer[lo:hi] += 1.0
+
+    done = threading.Thread(target=_threads.run, args=(nested, outer.size), kwargs={"nthreads": 2})
+    done.start()
+    done.join(timeout=120)
+    assert not done.is_alive(), "a nested call hung"
+    assert np.all(outer == 1.0) and np.all(inner == 2.0 * outer.size)
+
+
 def test_bit_identical_for_any_thread_count_with_skewed_lists():
     """A dense clump in a sparse halo (a few particles with hundreds of
     neighbours): the work-balanced chunks differ with the thread count, the
@@ -640,7 +694,7 @@ def test_thread_pool_survives_fork():
     p = random_particles(3, 3000, seed=103)
     print("seed 103")
     _, parent = evaluate(p, "compiled")
-    assert T._pool is not None, "the pool was not used: nothing to test"
+    assert T._pools, "the pool was not used: nothing to test"
     ctx = mp.get_context("fork")
     with ctx.Pool(1) as pool:
         child = pool.apply_async(_evaluate_in_child, (p,)).get(timeout=300)

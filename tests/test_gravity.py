@@ -317,6 +317,27 @@ def test_tree_coincident_and_tiny_sets(tree_cls):
         assert a.shape == (n, 3) and not a.any() and not phi.any()
 
 
+def test_tree_leaf_larger_than_its_lists(tree_cls):
+    """A leaf can hold more than the walk's lists' first size (2048): particles
+    that coincide to the deepest level, or a large leaf_size. The lists are
+    sized to the largest leaf (this hung before), and the result is the
+    direct sum's to the expansion's error (seed 2)."""
+    rng = _rng(2)
+    x = np.vstack([np.zeros((2500, 3)), rng.random((400, 3)) + 2.0])
+    n = x.shape[0]
+    m, h = np.full(n, 1.0 / n), np.full(n, 0.1)
+    a_dir, phi_dir = DirectGravity().accelerations(x, m, h)
+    a, phi = tree_cls().accelerations(x, m, h)
+    err = np.linalg.norm(a - a_dir, axis=1).max() / np.linalg.norm(a_dir, axis=1).max()
+    print(f"worst force error {err:.2e} of the largest force")
+    assert err < 1e-2
+    np.testing.assert_allclose(phi, phi_dir, rtol=1e-4)
+    x2, m2, h2 = _random_set(5000, 7)
+    a, phi = tree_cls(leaf_size=3000, theta=0.01).accelerations(x2, m2, h2)
+    a_dir, phi_dir = DirectGravity().accelerations(x2, m2, h2)
+    np.testing.assert_allclose(a, a_dir, rtol=1e-9, atol=1e-10 * np.abs(a_dir).max())
+
+
 def test_tree_input_not_mutated(tree_cls):
     x, m, h = _random_set(200, 3)
     copies = [v.copy() for v in (x, m, h)]

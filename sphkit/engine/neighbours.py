@@ -555,9 +555,10 @@ def build_lists(xs, R, per, L, leaf_size: int = 16, guess=None,
     def finish(room_offsets, room):
         """The final lists from what the search wrote into ``room``."""
         if half:
-            # the transposition in one chunk of particles per thread, cut by
-            # their upper lists' lengths (the lists do not depend on the chunks)
-            nc = max(1, min(nt, n // 64))
+            # the transposition in one chunk of particles per thread (at most 4:
+            # each chunk holds a count per particle), cut by their upper lists'
+            # lengths (the lists do not depend on the chunks)
+            nc = max(1, min(nt, 4, n // 64))
             up = np.zeros(n + 1, dtype=np.int64)
             np.cumsum(counts, out=up[1:])
             bounds = np.searchsorted(up, up[-1] * np.arange(nc + 1) / nc).astype(np.int64)

@@ -611,8 +611,13 @@ class TreeGravity(Gravity):
         # each particle's x, m, h, 1/h, (2h)^2, 1/(BAND (2h)^2) in one row (a cache
         # line), computed once rather than at every copy into a group's lists
         tab = np.ascontiguousarray(k.table(xs, ms, hs).T)
+        # the lists hold at least one leaf and a monopole: a leaf can exceed
+        # leaf_size where particles coincide to the deepest level (a leaf
+        # larger than the lists hung the walk before)
+        leaves = links[:, 1] == 0
+        cap = max(2048, int((last[leaves] - first[leaves]).max()) + 1)
         run(k.walk, (g0.size + WALK_TASK - 1) // WALK_TASK, xs, hs, tab, links, node, gbox, gs,
-            bool(self.quadrupole), 8 * (LEVELS + 2), 2048, bool(far_only), acc, pot)
+            bool(self.quadrupole), 8 * (LEVELS + 2), cap, bool(far_only), acc, pot)
         G = float(self.G)
         a = np.empty_like(acc)
         a[order] = G * acc
