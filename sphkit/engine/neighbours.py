@@ -139,13 +139,28 @@ def _gap(alo, ahi, blo, bhi, per, L):
     return g
 
 
+def _box_gap2(lo, hi, a, b, per, L, open3):
+    """Squared distance between the boxes of nodes ``a`` and ``b`` (minimum
+    image on periodic axes; ``open3``: an open 3D box, without the image
+    tests)."""
+    s = 0.0
+    if open3:
+        for k in range(3):
+            g = max(lo[b, k] - hi[a, k], lo[a, k] - hi[b, k], 0.0)
+            s += g * g
+    else:
+        for k in range(lo.shape[1]):
+            g = _gap(lo[a, k], hi[a, k], lo[b, k], hi[b, k], per[k], L[k])
+            s += g * g
+    return s
+
+
 def _candidates(me, lo, hi, rmax, nl2, per, L, open3):
     """Leaves whose box comes within max(R_me, R_leaf) of node ``me``'s box, in
     leaf order: for a leaf (``me = nl2 + leaf``) its candidates; for an
     ancestor of several leaves a superset of each one's (its box holds
     theirs, its largest R bounds theirs), which :func:`_leaf_candidates`
     filters."""
-    d = lo.shape[1]
     cap = 64
     out = np.empty(cap, dtype=np.int64)
     cnt = 0
@@ -157,16 +172,7 @@ def _candidates(me, lo, hi, rmax, nl2, per, L, open3):
         sp -= 1
         nd = stack[sp]
         reach = max(ra, rmax[nd])
-        s = 0.0
-        if open3:
-            for k in range(3):
-                g = max(lo[nd, k] - hi[me, k], lo[me, k] - hi[nd, k], 0.0)
-                s += g * g
-        else:
-            for k in range(d):
-                g = _gap(lo[me, k], hi[me, k], lo[nd, k], hi[nd, k], per[k], L[k])
-                s += g * g
-        if not s < reach * reach:
+        if not _box_gap2(lo, hi, me, nd, per, L, open3) < reach * reach:
             continue
         if nd >= nl2:
             if cnt == cap:
@@ -207,7 +213,6 @@ def _leaf_candidates(leaf, group, sup, lo, hi, rmax, nl2, per, L, open3):
     itself) from ``sup``, the candidates of ``group``, an ancestor node."""
     if group == nl2 + leaf:
         return sup
-    d = lo.shape[1]
     me = nl2 + leaf
     ra = rmax[me]
     out = np.empty(sup.shape[0], dtype=np.int64)
@@ -215,16 +220,7 @@ def _leaf_candidates(leaf, group, sup, lo, hi, rmax, nl2, per, L, open3):
     for q in range(sup.shape[0]):
         nd = nl2 + sup[q]
         reach = max(ra, rmax[nd])
-        s = 0.0
-        if open3:
-            for k in range(3):
-                g = max(lo[nd, k] - hi[me, k], lo[me, k] - hi[nd, k], 0.0)
-                s += g * g
-        else:
-            for k in range(d):
-                g = _gap(lo[me, k], hi[me, k], lo[nd, k], hi[nd, k], per[k], L[k])
-                s += g * g
-        if s < reach * reach:
+        if _box_gap2(lo, hi, me, nd, per, L, open3) < reach * reach:
             out[cnt] = sup[q]
             cnt += 1
     return out[:cnt]
@@ -444,8 +440,9 @@ def _compiled():
 
         thr = numba.njit(cache=True, nogil=True)
         ser = numba.njit(cache=True)
-        global _gap, _candidates, _leaf_candidates, _group_levels, _buffers
+        global _gap, _box_gap2, _candidates, _leaf_candidates, _group_levels, _buffers
         _gap = ser(_gap)
+        _box_gap2 = ser(_box_gap2)
         _candidates = ser(_candidates)
         _leaf_candidates = ser(_leaf_candidates)
         _group_levels = ser(_group_levels)
