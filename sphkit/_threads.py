@@ -129,11 +129,8 @@ class _Pool:
     def _loop(self, w):
         while True:
             self.go[w].acquire()
-            job = self.job
-            if job is None:          # shut down
-                return
             try:
-                job()
+                self.job()
             except BaseException as exc:  # handed to the caller
                 self.errors[w] = exc
             finally:
