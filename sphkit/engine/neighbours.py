@@ -45,7 +45,8 @@ Method
    collision's state at t = 25 (1200 particles, about 1150 candidates per
    particle, 192 entries) the halving took the search from 6.9-7.4 to
    4.2-5.6 ms on one thread and from 4.0-4.5 to 3.3-4.7 ms on two. The
-   transposition runs in one chunk of particles per thread: each chunk
+   transposition runs in one chunk of particles per thread (at most
+   four, each holding a count per particle): each chunk
    counts its entries in every later row (:func:`_lower_counts`), a serial
    prefix over rows and chunks gives each chunk where its entries start
    (:func:`_lower_starts`), and each chunk writes them (:func:`_merge`);
