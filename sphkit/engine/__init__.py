@@ -31,6 +31,7 @@ Thread count: :func:`set_threads`, the environment variable
 """
 from __future__ import annotations
 
+import functools
 import logging
 
 import numpy as np
@@ -60,8 +61,10 @@ TABLE_SERIAL_BELOW = 20_000
 _log = logging.getLogger("sphkit.engine")
 
 
+@functools.lru_cache(maxsize=1)
 def available() -> bool:
-    """True if numba can be imported."""
+    """True if numba can be imported (looked up once: the lookup costs ~0.1 ms,
+    and the direct sum asks at every call)."""
     import importlib.util
     return importlib.util.find_spec("numba") is not None
 

@@ -1,8 +1,6 @@
 """The direct softened sum: the exact (O(N^2), chunked) gravity reference."""
 from __future__ import annotations
 
-import functools
-
 import attrs
 import numpy as np
 
@@ -47,14 +45,6 @@ def _check_inputs(owner: str, x, m, h):
                             f"{format_indices(bad)}; expected finite and > 0",
                             field="h", indices=bad)
     return x, m, h
-
-
-@functools.lru_cache(maxsize=1)
-def _numba_installed() -> bool:
-    """Whether numba can be imported (looked up once: the lookup costs ~0.1 ms,
-    and the solver asks at every call)."""
-    import importlib.util
-    return importlib.util.find_spec("numba") is not None
 
 
 # ----------------------------------------------------------------------
@@ -141,7 +131,8 @@ class DirectGravity(Gravity):
     def compiled(self) -> bool:
         """Whether :meth:`accelerations` runs the compiled loop."""
         if self.engine == "auto":
-            return _numba_installed()
+            from ..engine import available
+            return available()
         return self.engine == "compiled"
 
     def accelerations(self, x, m, h, far_only=False):
