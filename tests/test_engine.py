@@ -354,6 +354,35 @@ def test_lists_are_reused_within_the_skin_and_rebuilt_beyond_it():
     assert eng.rebuilds > r0
 
 
+def test_growing_h_keeps_one_search_per_step():
+    """A scene expanding by 4 % a step (more than the skin of 3 %): h grows as
+    much in each solve, and the growth room of the next build (the last
+    solve's growth) holds it, so each step searches once, for the moved
+    particles, not a second time for an h outgrowing its list; and the sums
+    still equal the reference."""
+    p = random_particles(3, 2000, seed=43, h_spread=0.0)
+    sim, _ = evaluate(p, "compiled")
+    eng = sim._engine
+    assert eng.skin < 0.04
+    x, v, u = sim.get_state()
+    per_step = []
+    for k in range(5):
+        x = x * 1.04
+        sim.particles.h = sim.last.h
+        r0 = eng.rebuilds
+        a, _ = sim.derivatives(x, v, u, 0.0)
+        per_step.append(eng.rebuilds - r0)
+    print("searches per step", per_step)
+    # the first expansion has no growth to go by: it searches again (and fits
+    # the lists to the solved h)
+    assert per_step[0] >= 2 and per_step[1:] == [1, 1, 1, 1]
+    ref_sim = Simulation(particles=Particles(x=x, v=v, m=p.m, u=u, h=sim.particles.h),
+                         kernel=CubicSpline(3), eos=IdealGas(1.4), viscosity=MonaghanViscosity(),
+                         smoothing=AdaptiveH(tol=1e-10), engine="numpy")
+    a_ref, _ = ref_sim.derivatives(x, v, u, 0.0)
+    assert np.max(np.abs(a - a_ref)) / np.max(np.abs(a_ref)) < RTOL
+
+
 @pytest.mark.parametrize("dim,periodic", [(3, False), (3, True), (2, False), (1, True)])
 def test_neighbour_lists_equal_brute_force(dim, periodic):
     """Every j != i with r_ij < max(R_i, R_j), in increasing j, for radii that

@@ -84,8 +84,12 @@ class CompiledEngine:
     smoothing : ConstantH or AdaptiveH
     box : Box or None
     skin : float
-        Lists are built with radius ``support * h * (1 + skin)`` and reused
-        while ``support * h + 2 * max displacement`` stays inside it.
+        Lists are built with radius ``support * h * (1 + skin)``, times each
+        h's growth in the last solve where it grew (up to 1.5), and reused
+        while ``support * h + 2 * max displacement`` stays inside it. A
+        list's entries beyond the pairs cost every pass, and a skin only
+        pays where lists last several steps: the default 0.03 (0.1 before
+        2026-12-17; measured in benchmarks/README.md, "A thinner skin").
     leaf_size : int
         Particles per leaf of the neighbour tree.
     serial_below : int
@@ -101,7 +105,7 @@ class CompiledEngine:
         A component cannot be compiled (the caller falls back to numpy).
     """
 
-    def __init__(self, kernel, viscosity, smoothing, box=None, skin=0.1,
+    def __init__(self, kernel, viscosity, smoothing, box=None, skin=0.03,
                  leaf_size=16, resort_every=8, serial_below=SERIAL_BELOW):
         from ..smoothing import AdaptiveH, ConstantH
         from . import codegen
@@ -133,6 +137,7 @@ class CompiledEngine:
         self.serial_below = int(serial_below)
         self._since_sort = 0
         self._s = {}
+        self._grow = None
         #: density passes and resets so far: each replaces the state that
         #: :meth:`near_potential` reads
         self.evaluations = 0
@@ -150,6 +155,7 @@ class CompiledEngine:
         self.lists = None
         self._since_sort = 0
         self._s = {}
+        self._grow = None
         self.evaluations += 1
 
     def _wrap(self, x):
@@ -185,6 +191,18 @@ class CompiledEngine:
                                           nthreads=self._nthreads())
         self.rebuilds += 1
 
+    def _radii(self, hs):
+        """Search radii of a fresh build for the sorted ``hs``: ``support * h *
+        (1 + skin)``, times the growth of h in the last solve (its ratio, kept
+        within [1, 1.5]; NaN counts as 1) where h grew, so that an h growing
+        as fast again still fits the lists. (Any radii give the same sums:
+        only the pairs within the kernel's reach are summed, in list order.)"""
+        R = float(self.kernel.support) * (1.0 + self.skin) * hs
+        g = self._grow
+        if g is not None and g.size == hs.size:
+            R *= np.fmin(np.fmax(g[self.order], 1.0), 1.5)
+        return R
+
     def _prepare(self, x, h):
         """Sorted positions and h, with valid lists; returns (xs, hs, disp)."""
         x = self._wrap(np.asarray(x, dtype=float))
@@ -201,7 +219,7 @@ class CompiledEngine:
                 # particles moved beyond the skin: search again in the same order
                 # (still nearly Morton-sorted), which lets one pass do the search
                 self._since_sort += 1
-                self._build(xs, sup * hs * (1.0 + self.skin), hs, same_order=True)
+                self._build(xs, self._radii(hs), hs, same_order=True)
                 return xs, hs, 0.0
         self._since_sort = 0
         previous = None
@@ -211,7 +229,7 @@ class CompiledEngine:
         self.order = self._nb.morton_order(x, self.box)
         xs = np.ascontiguousarray(x[self.order])
         hs = np.ascontiguousarray(h[self.order], dtype=float)
-        self._build(xs, sup * hs * (1.0 + self.skin), hs,
+        self._build(xs, self._radii(hs), hs,
                     previous=None if previous is None else previous[self.order])
         return xs, hs, 0.0
 
@@ -255,6 +273,7 @@ class CompiledEngine:
             fuse = bool(zeta) and sup >= 2.0
             zeta_s = np.empty(n) if fuse else None
             h0 = np.clip(hs, s.h_min, s.h_max)
+            h_start = h0
             h_out = np.empty(n)
             rho = np.empty(n)
             drho = np.empty(n)
@@ -297,10 +316,13 @@ class CompiledEngine:
                 if fuse:
                     zeta_s[out] = z1[out]
                 widened = False
+            # each h's growth in this solve (by particle): the next build's room
+            with np.errstate(invalid="ignore"):
+                self._grow = self._unsort(h_out / h_start)
             if widened:
                 # radii widened along the way (from a poor guess of h): fit the
                 # lists to the solved h, so that later steps scan no excess
-                self._build(xs, sup * h_out * (1.0 + self.skin), h_out, same_order=True)
+                self._build(xs, self._radii(h_out), h_out, same_order=True)
             omega, failed_s = s.finish(ms, h_out, rho, drho, active, self.kernel.dim)
             hs = h_out
         else:
