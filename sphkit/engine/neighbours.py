@@ -319,15 +319,17 @@ def _leaf_pass_open3(X, Y, Z, R, lo, hi, nl2, nleaf, leaf_size, rmax, per, L, of
         for ci in range(cand.shape[0]):
             if cand[ci] < leaf:
                 continue
-            # unsigned offsets (no negative-index wrap-around): a third faster
+            # unsigned offsets (no negative-index wrap-around): the copies
+            # take about a third less time
             a = np.uint64(cand[ci] * leaf_size)
-            for t in range(np.uint64(min(n, (cand[ci] + 1) * leaf_size)) - a):
+            b = np.uint64(min(n, (cand[ci] + 1) * leaf_size))
+            for t in range(b - a):
                 C[0, q + t] = X[a + t]
                 C[1, q + t] = Y[a + t]
                 C[2, q + t] = Z[a + t]
                 C[3, q + t] = R[a + t]
                 CI[q + t] = np.int32(a + t)
-            q += np.uint64(min(n, (cand[ci] + 1) * leaf_size)) - a
+            q += b - a
         um = np.uint64(m)
         for i in range(s0, s1):
             x0 = X[i]
