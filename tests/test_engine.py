@@ -354,6 +354,13 @@ def test_lists_are_reused_within_the_skin_and_rebuilt_beyond_it():
     assert eng.rebuilds > r0
 
 
+@pytest.mark.parametrize("skin", [-0.1, float("nan"), float("inf"), 10.0])
+def test_a_bad_skin_is_refused(skin):
+    from sphkit.engine import CompiledEngine
+    with pytest.raises(ParameterError, match="skin"):
+        CompiledEngine(CubicSpline(3), None, AdaptiveH(), skin=skin)
+
+
 def test_growing_h_keeps_one_search_per_step():
     """A scene expanding by 4 % a step (more than the skin of 3 %): h grows as
     much in each solve, and the growth room of the next build (the last

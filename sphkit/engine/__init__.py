@@ -118,6 +118,10 @@ class CompiledEngine:
         self.kernel, self.viscosity, self.smoothing, self.box = kernel, viscosity, smoothing, box
         self.adaptive = type(smoothing) is AdaptiveH
         self.skin = float(skin)
+        if not 0.0 <= self.skin < 10.0:       # (False for NaN)
+            raise ParameterError(f"CompiledEngine: skin = {skin!r}; expected a number in "
+                                 "[0, 10) (the lists' extra radius, as a fraction of the "
+                                 "kernel's reach)")
         self.leaf_size = int(leaf_size)
         self.n_threads = _threads.threads()
         self.mod = codegen.generate(kernel, viscosity)
