@@ -216,10 +216,10 @@ def test_tree_vs_direct_polytrope(planet, tree_cls):
     """Per-particle relative force error |a_tree - a_direct| / |a_direct| at the
     default opening angle (theta = 0.6, group walk).
 
-    Asserted: every particle <= 1e-2 (measured 5.4e-3, near the centre,
+    Asserted: every particle <= 1e-2 (measured 5.2e-3, near the centre,
     where the net force tends to zero while the multipole error stays set by
-    the surrounding mass); the 99th percentile <= 5e-3 (measured 1.48e-3);
-    the median <= 1e-3 (2.1e-4). The potential must agree to 1e-3 everywhere.
+    the surrounding mass); the 99th percentile <= 5e-3 (measured 1.50e-3);
+    the median <= 1e-3 (2.0e-4). The potential must agree to 1e-3 everywhere.
     """
     x, m, h, r, a_dir, phi_dir = planet
     tree = tree_cls()
@@ -251,11 +251,15 @@ def test_tree_error_shrinks_with_theta(planet, tree_cls):
 
 
 def test_tree_small_theta_reproduces_direct(tree_cls):
-    """At theta -> 0 every node is opened: the tree's softening is the direct sum's."""
+    """At theta -> 0 every node is opened: the tree's softening is the direct sum's.
+    (The few nodes still accepted are summed in double precision here, so
+    that 1e-11 tests the pair terms, not the single-precision multipoles;
+    test_tree_single_precision_multipoles covers those.)"""
     x, m, h = _random_set(500, 4242)
     a_dir, phi_dir = DirectGravity().accelerations(x, m, h)
-    for leaf in (1, 8):
-        a, phi = tree_cls(theta=0.01, leaf_size=leaf).accelerations(x, m, h)
+    for leaf in (1, 8, 16):
+        a, phi = tree_cls(theta=0.01, leaf_size=leaf,
+                          multipole_precision="double").accelerations(x, m, h)
         np.testing.assert_allclose(a, a_dir, rtol=1e-11, atol=1e-12 * np.abs(a_dir).max())
         np.testing.assert_allclose(phi, phi_dir, rtol=1e-11)
 
@@ -309,9 +313,15 @@ def test_tree_coincident_and_tiny_sets(tree_cls):
     m = np.ones(50)
     h = np.full(50, 0.1)
     a_dir, phi_dir = DirectGravity().accelerations(x, m, h)
-    a, phi = tree_cls(theta=0.01).accelerations(x, m, h)
+    # the 20 coincident particles form a node that cannot be opened: it is
+    # accepted, in double precision here to compare at 1e-11
+    a, phi = tree_cls(theta=0.01, multipole_precision="double").accelerations(x, m, h)
     np.testing.assert_allclose(a, a_dir, rtol=1e-11, atol=1e-12 * np.abs(a_dir).max())
     np.testing.assert_allclose(phi, phi_dir, rtol=1e-11)
+    # in single precision, to its rounding
+    a, phi = tree_cls(theta=0.01).accelerations(x, m, h)
+    np.testing.assert_allclose(a, a_dir, rtol=1e-6, atol=1e-7 * np.abs(a_dir).max())
+    np.testing.assert_allclose(phi, phi_dir, rtol=1e-6)
     for n in (0, 1):
         a, phi = tree_cls().accelerations(np.ones((n, 3)), np.ones(n), np.ones(n))
         assert a.shape == (n, 3) and not a.any() and not phi.any()
@@ -336,6 +346,39 @@ def test_tree_leaf_larger_than_its_lists(tree_cls):
     a, phi = tree_cls(leaf_size=3000, theta=0.01).accelerations(x2, m2, h2)
     a_dir, phi_dir = DirectGravity().accelerations(x2, m2, h2)
     np.testing.assert_allclose(a, a_dir, rtol=1e-9, atol=1e-10 * np.abs(a_dir).max())
+
+
+@pytest.mark.parametrize("units", ["code", "cgs"])
+def test_tree_single_precision_multipoles(planet, tree_cls, units):
+    """The default single-precision multipole sums against double precision on
+    the 10^4 polytrope: every particle's force agrees to 2e-6 of itself
+    (measured 5.0e-7 at worst), far inside the expansion's error
+    (test_tree_vs_direct_polytrope), and the potential to 1e-6. In cgs units
+    (a Jupiter: 1.9e30 g, 7e9 cm) the quadrupoles (~1e49) would overflow
+    float32 unscaled; the walk's scaling keeps the result that of code units."""
+    x, m, h, r, a_dir, _ = planet
+    G, L, M = (1.0, 1.0, 1.0) if units == "code" else (6.674e-8, 7e9, 1.9e30)
+    x, m, h = x * L, m * M, h * L
+    a1, p1 = tree_cls(G=G).accelerations(x, m, h)
+    a2, p2 = tree_cls(G=G, multipole_precision="double").accelerations(x, m, h)
+    assert np.all(np.isfinite(a1)) and np.all(np.isfinite(p1))
+    rel = np.linalg.norm(a1 - a2, axis=1) / np.linalg.norm(a2, axis=1)
+    print(f"{units}: single against double, worst {rel.max():.2e}, median {np.median(rel):.2e}")
+    assert rel.max() <= 2e-6
+    np.testing.assert_allclose(p1, p2, rtol=1e-6)
+    # and both are the tree's answer: the same error against the direct sum
+    scale = G * M / L**2
+    err = np.linalg.norm(a1 / scale - a_dir, axis=1) / np.linalg.norm(a_dir, axis=1)
+    assert np.percentile(err, 99) <= 5e-3
+
+
+@pytest.mark.parametrize("value", ["half", "Single", 32, None])
+def test_bad_multipole_precision(value, tree_cls):
+    with pytest.raises(ParameterError, match="multipole_precision") as info:
+        tree_cls(multipole_precision=value)
+    assert repr(value) in str(info.value)
+    if value == "Single":
+        assert "did you mean 'single'" in str(info.value)
 
 
 def test_tree_input_not_mutated(tree_cls):

@@ -37,6 +37,7 @@ import logging
 import numpy as np
 
 from .. import _threads
+from .._permute import gather, inverse, scatter
 from .._threads import run, set_threads
 from ..errors import ParameterError
 
@@ -135,6 +136,7 @@ class CompiledEngine:
             self.per = np.zeros(d, dtype=np.bool_)
             self.L = np.ones(d)
         self.order = None
+        self._inv = None    # the inverse permutation of ``order``
         self.lists = None
         self.rebuilds = 0
         self.resort_every = int(resort_every)
@@ -156,6 +158,7 @@ class CompiledEngine:
         engine) repeats the uninterrupted run bit for bit.
         """
         self.order = None
+        self._inv = None
         self.lists = None
         self._since_sort = 0
         self._s = {}
@@ -213,7 +216,7 @@ class CompiledEngine:
         n = x.shape[0]
         sup = float(self.kernel.support)
         if self.order is not None and self.order.size == n:
-            xs = np.ascontiguousarray(x[self.order])
+            xs = gather(x, self.order, self._inv)
             hs = np.ascontiguousarray(h[self.order], dtype=float)
             disp = self._nb.max_displacement(xs, self.lists.x0, self.per, self.L)
             need = sup * hs + 2.0 * disp
@@ -231,7 +234,8 @@ class CompiledEngine:
             previous = np.empty(n, dtype=np.int64)       # by particle, then re-sorted
             previous[self.order] = np.diff(self.lists.offsets)
         self.order = self._nb.morton_order(x, self.box)
-        xs = np.ascontiguousarray(x[self.order])
+        self._inv = inverse(self.order)
+        xs = gather(x, self.order, self._inv)
         hs = np.ascontiguousarray(h[self.order], dtype=float)
         self._build(xs, self._radii(hs), hs,
                     previous=None if previous is None else previous[self.order])
@@ -239,9 +243,7 @@ class CompiledEngine:
 
     def _unsort(self, a):
         """A per-particle array from Morton order back to the caller's order."""
-        out = np.empty_like(a)
-        out[self.order] = a
-        return out
+        return scatter(a, self.order)
 
     # ---------------------------------------------------------------- passes
     def _nthreads(self):
@@ -356,7 +358,7 @@ class CompiledEngine:
         s = self._s
         o = self.order
         n = o.size
-        vs = np.ascontiguousarray(v[o], dtype=float)
+        vs = gather(v, o, self._inv, float)
         ps = np.ascontiguousarray(p[o], dtype=float)
         cs = np.ascontiguousarray(c[o], dtype=float)
         L = self.lists

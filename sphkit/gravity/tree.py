@@ -53,12 +53,28 @@ A leaf that is not accepted is summed directly with exactly the symmetrised
 cubic-spline softening of :class:`sphkit.gravity.DirectGravity` (mean of
 :math:`f(r, h_i)` and :math:`f(r, h_j)`, support 2h, Price & Monaghan
 2007), self-pair excluded from force and potential alike. Tree and direct sum
-therefore differ only by the truncated multipole expansion. On a
+therefore differ only by the truncated multipole expansion (and, by
+default, its single-precision rounding, below). On a
 10^4-particle n = 1 polytrope with quadrupoles (tests/test_gravity.py) the
 worst per-particle relative force error, reached near the centre where the
-net force vanishes, is 5.4e-3 at the default ``theta = 0.6`` (1.5e-3 at
-the 99th percentile, 2.1e-4 median); 1.7e-3 (5.7e-4) at theta = 0.45 and
-7.2e-3 (2.9e-3) at theta = 0.7.
+net force vanishes, is 5.2e-3 at the default ``theta = 0.6`` (1.5e-3 at
+the 99th percentile, 2.0e-4 median); 1.4e-3 (5.5e-4) at theta = 0.45 and
+7.0e-3 (2.9e-3) at theta = 0.7 (leaf_size 16; the same to the digits
+given in double precision).
+
+Precision: the multipole terms are summed in single precision by default
+(``multipole_precision="single"``), each node stored relative to the
+centre of its group's box and in units of the total mass and the tree's
+side (so that no unit system overflows float32), each particle's sum
+added in double precision; every pair term stays double precision. On
+the 10^4 polytrope this changes a particle's force by 5.0e-7 of itself at
+worst (the same in cgs units), on a 2 x 10^5 collision's state by 3.6e-6
+at worst and 9e-8 median, against the expansion's own 1.5e-3 (99th
+percentile); it takes 17 % less time per call there (medians of 7 calls,
+in turns with double precision; 2 threads). A node of one particle is
+not a multipole: it is summed as the exact Newtonian pair. Single
+precision is where GPU tree codes sum their far field too (Bonsai,
+Bedorf et al. 2012).
 
 Near field: with ``far_only=True`` (what :class:`~sphkit.Simulation` asks
 on the compiled engine, :func:`sphkit.gravity.splits_near_field`) the
@@ -85,6 +101,7 @@ Barnes J. E., 1990, J. Comput. Phys. 87, 161 (the group walk).
 Barnes J. E., 1994, in Computational Astrophysics, eds. Barnes et al., Springer, p. 33.
 Hernquist L., 1987, ApJS 64, 715 (quadrupole terms).
 Price D. J., Monaghan J. J., 2007, MNRAS 374, 1347 (softening).
+Bedorf J., Gaburov E., Portegies Zwart S., 2012, J. Comput. Phys. 231, 2825 (Bonsai).
 """
 from __future__ import annotations
 
@@ -95,8 +112,9 @@ import types
 import attrs
 import numpy as np
 
+from .._permute import gather, inverse, scatter
 from .._threads import run
-from ..errors import ParameterError
+from ..errors import ParameterError, did_you_mean
 from . import Gravity, _positive_int
 from .direct import _check_inputs
 
@@ -281,7 +299,7 @@ def _moments(xs, ms, links, box, cen, side, theta, node, nd0, nd1):
 
 
 def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap, far_only,
-          acc, pot, t0, t1):
+          mscale, lscale, kc, acc, pot, t0, t1):
     """Tree walk per group of ``group_size`` consecutive (sorted) particles.
 
     ``tab`` (N, 8) holds each sorted particle's row of
@@ -296,7 +314,13 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
     beyond every softening length (Newtonian pairs) and particles of the
     other leaves (softened pairs, the group's own particles among them).
     Without quadrupoles an accepted node is a point mass and joins the
-    Newtonian list. Every particle of the group then sums the three lists,
+    Newtonian list. The multipole list and its sums have the precision of
+    ``kc`` (constants 0, 1, 2.5, 0.5 in float32 or float64,
+    :attr:`TreeGravity.multipole_precision`), each node stored relative to
+    the centre of the group's box and in units of ``mscale`` (mass) and
+    ``lscale`` (length), so that no unit system can overflow single
+    precision; the target's offset is formed in double precision before it
+    is rounded, and each sum is scaled back and added in double precision. Every particle of the group then sums the three lists,
     in list order; of the third, the entries beyond 2 max(h_i, h_j) of that
     particle are summed as Newtonian in a vectorised loop, the rest gathered
     and softened (13 % less time at N = 10^5 than softening every entry,
@@ -309,9 +333,15 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
     n = xs.shape[0]
     ng = (n + group_size - 1) // group_size
     per = WALK_TASK
+    il = 1.0 / lscale
+    im = 1.0 / mscale
+    iq = im * il * il
+    fa = mscale * il * il      # the scaled multipole sums back to acceleration
+    fp = mscale * il           # and potential
     for t in range(t0, t1):
         stack = np.empty(stack_size, dtype=np.int64)
-        mp = np.empty((10, cap))     # multipoles: centre, mass, quadrupole
+        mp = np.empty((10, cap), dtype=kc.dtype)  # multipoles: offset, mass, quadrupole
+        off = np.empty(3, dtype=kc.dtype)         # a target's offset, rounded
         nw = np.empty((4, cap))      # Newtonian particles: x, m
         sf = np.empty((8, cap))      # softened candidates: x, m, h, 1/h, (2h)^2, kinv
         sc = np.empty((7, cap))      # those within 2 max(h_i, h_j) of one target
@@ -327,6 +357,10 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
             guy = gbox[g, 4]
             guz = gbox[g, 5]
             ghm = gbox[g, 6]
+            # the centre of the group's box: the multipoles' origin
+            zx = 0.5 * (glx + gux)
+            zy = 0.5 * (gly + guy)
+            zz = 0.5 * (glz + guz)
             nm = 0
             nn = 0
             ns = 0
@@ -347,18 +381,21 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
                     hs2 = 2.0 * max(ghm, node[nd, 10])
                     beyond = gx * gx + gy * gy + gz * gz >= hs2 * hs2
                     accept = False
-                    if beyond:
+                    # a node of one particle is that particle: summed exactly as a
+                    # Newtonian pair (its quadrupole is zero), like a leaf beyond
+                    if beyond and links[nd, 3] - links[nd, 2] > 1:
                         # distance from the centre of mass to the group's box
                         ex = max(glx - cx, 0.0, cx - gux)
                         ey = max(gly - cy, 0.0, cy - guy)
                         ez = max(glz - cz, 0.0, cz - guz)
                         accept = ex * ex + ey * ey + ez * ez > node[nd, 3]
                     if accept and use_quad:
-                        mp[0, nm] = cx
-                        mp[1, nm] = cy
-                        mp[2, nm] = cz
-                        for q in range(7):
-                            mp[3 + q, nm] = node[nd, 11 + q]
+                        mp[0, nm] = (cx - zx) * il
+                        mp[1, nm] = (cy - zy) * il
+                        mp[2, nm] = (cz - zz) * il
+                        mp[3, nm] = node[nd, 11] * im
+                        for q in range(6):
+                            mp[4 + q, nm] = node[nd, 12 + q] * iq
                         nm += 1
                         full = nm == cap
                     elif accept:   # a monopole is a point mass: a Newtonian entry
@@ -400,15 +437,24 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
                         zi = xs[i, 2]
                         hi = hs[i]
                         ihi = 1.0 / hi
-                        ax = 0.0
-                        ay = 0.0
-                        az = 0.0
-                        ph = 0.0
+                        off[0] = (xi - zx) * il
+                        off[1] = (yi - zy) * il
+                        off[2] = (zi - zz) * il
+                        fx = off[0]
+                        fy = off[1]
+                        fz = off[2]
+                        c1 = kc[1]
+                        c25 = kc[2]
+                        c05 = kc[3]
+                        bx = kc[0]
+                        by = kc[0]
+                        bz = kc[0]
+                        bp = kc[0]
                         for k in range(nm):
-                            rx = xi - mp[0, k]
-                            ry = yi - mp[1, k]
-                            rz = zi - mp[2, k]
-                            inv_r2 = 1.0 / (rx * rx + ry * ry + rz * rz)
+                            rx = fx - mp[0, k]
+                            ry = fy - mp[1, k]
+                            rz = fz - mp[2, k]
+                            inv_r2 = c1 / (rx * rx + ry * ry + rz * rz)
                             inv_r = math.sqrt(inv_r2)
                             mi = mp[3, k] * inv_r
                             qrx = mp[4, k] * rx + mp[7, k] * ry + mp[8, k] * rz
@@ -416,11 +462,15 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
                             qrz = mp[8, k] * rx + mp[9, k] * ry + mp[6, k] * rz
                             rqr = rx * qrx + ry * qry + rz * qrz
                             inv_r5 = inv_r * inv_r2 * inv_r2
-                            c7 = (mi + 2.5 * rqr * inv_r5) * inv_r2
-                            ax += qrx * inv_r5 - c7 * rx
-                            ay += qry * inv_r5 - c7 * ry
-                            az += qrz * inv_r5 - c7 * rz
-                            ph -= mi + 0.5 * rqr * inv_r5
+                            c7 = (mi + c25 * rqr * inv_r5) * inv_r2
+                            bx += qrx * inv_r5 - c7 * rx
+                            by += qry * inv_r5 - c7 * ry
+                            bz += qrz * inv_r5 - c7 * rz
+                            bp -= mi + c05 * rqr * inv_r5
+                        ax = fa * bx
+                        ay = fa * by
+                        az = fa * bz
+                        ph = fp * bp
                         for k in range(nn):
                             dx = xi - nw[0, k]
                             dy = yi - nw[1, k]
@@ -495,6 +545,18 @@ def _check_theta(instance, attribute, value):
             "0 < theta <= 1.5 (0.5 is usual; smaller is more accurate and slower)")
 
 
+#: the precisions of the multipole sums (:attr:`TreeGravity.multipole_precision`)
+PRECISIONS = {"single": np.float32, "double": np.float64}
+
+
+def _check_precision(instance, attribute, value):
+    if not isinstance(value, str) or value not in PRECISIONS:
+        raise ParameterError(
+            f"{type(instance).__name__}.multipole_precision = {value!r}; expected one of "
+            f"{', '.join(map(repr, PRECISIONS))}"
+            f"{did_you_mean(value, PRECISIONS) if isinstance(value, str) else ''}")
+
+
 @attrs.define
 class TreeGravity(Gravity):
     r"""Barnes-Hut octree gravity with quadrupoles and exact SPH softening.
@@ -531,16 +593,29 @@ class TreeGravity(Gravity):
     theta : float
         Opening angle, 0 < theta <= 1.5. Default 0.6: per-particle relative
         force error 1.5e-3 at the 99th percentile on a 10^4-particle
-        polytrope (5.4e-3 at worst, near the centre where the net force
-        vanishes); 0.45 gives 5.7e-4 (1.7e-3) for about 1.5x the time.
+        polytrope (5.2e-3 at worst, near the centre where the net force
+        vanishes); 0.45 gives 5.5e-4 (1.4e-3) for about 1.5x the time.
     leaf_size : int
-        Largest number of particles in a leaf, >= 1 (default 8).
+        Largest number of particles in a leaf, >= 1 (default 16: 3-10 %
+        less time per call than 8 from 10^4 to 2 x 10^5 particles, the
+        same errors; an octree's leaves hold far fewer, 2.5 on average at 8).
     quadrupole : bool
         Include the quadrupole term (default True); False gives monopoles
         only (cheaper per node, ~4x larger error at the same theta).
     group_size : int
         Particles per group of the walk, consecutive on the Morton curve,
         >= 1 (default 16, the fastest of 8-64 measured at N = 10^5).
+    multipole_precision : {"single", "double"}
+        Arithmetic of the multipole terms (default ``"single"``). Each
+        accepted node is stored relative to the centre of the walking
+        group's box, in units of the total mass and the tree's side (no unit
+        system overflows), and its sum is added in double precision; every
+        pair term, softened or Newtonian, is double precision either way.
+        Single precision changes the forces by 4e-6 of a particle's force at
+        worst (1e-7 typical), against the expansion's own 1.5e-3 (99th
+        percentile), for 17 % less time per call at 2 x 10^5 particles
+        (module docstring); choose ``"double"`` to compare with the direct
+        sum beyond that, e.g. at theta -> 0.
 
     References
     ----------
@@ -550,15 +625,19 @@ class TreeGravity(Gravity):
     """
 
     theta: float = attrs.field(default=0.6, validator=_check_theta)
-    leaf_size: int = attrs.field(default=8, validator=_positive_int)
+    leaf_size: int = attrs.field(default=16, validator=_positive_int)
     quadrupole: bool = attrs.field(default=True, converter=bool)
     group_size: int = attrs.field(default=16, validator=_positive_int)
+    multipole_precision: str = attrs.field(default="single", validator=_check_precision)
 
     def __attrs_post_init__(self):
         # fail at construction, not mid-run, when the optional dependency is missing
         if importlib.util.find_spec("numba") is None:  # pragma: no cover
             raise ImportError("TreeGravity needs numba (pip install numba); "
                               "use DirectGravity or choose_gravity(method='direct')")
+
+    def _dtype(self):
+        return PRECISIONS[self.multipole_precision]
 
     def compile(self) -> None:
         """Import numba and compile (or load from cache) the kernels now."""
@@ -586,7 +665,7 @@ class TreeGravity(Gravity):
         keys = k.keys(x, lo, side, LEVELS)
         order = np.argsort(keys, kind="stable")
         keys = keys[order]
-        xs = np.ascontiguousarray(x[order])
+        xs = gather(x, order, inverse(order))
         ms = np.ascontiguousarray(m[order])
         hs = np.ascontiguousarray(h[order])
         cap = 2 * (n // int(self.leaf_size)) + 64
@@ -617,10 +696,7 @@ class TreeGravity(Gravity):
         leaves = links[:, 1] == 0
         cap = max(2048, int((last[leaves] - first[leaves]).max()) + 1)
         run(k.walk, (g0.size + WALK_TASK - 1) // WALK_TASK, xs, hs, tab, links, node, gbox, gs,
-            bool(self.quadrupole), 8 * (LEVELS + 2), cap, bool(far_only), acc, pot)
+            bool(self.quadrupole), 8 * (LEVELS + 2), cap, bool(far_only),
+            float(ms.sum()), side, np.array([0.0, 1.0, 2.5, 0.5], dtype=self._dtype()), acc, pot)
         G = float(self.G)
-        a = np.empty_like(acc)
-        a[order] = G * acc
-        phi = np.empty_like(pot)
-        phi[order] = G * pot
-        return a, phi
+        return scatter(G * acc, order), scatter(G * pot, order)
