@@ -121,9 +121,10 @@ def main(argv=None) -> int:
     print(f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, "
           f"{os.cpu_count()} CPUs, threads {sphkit_threads()}; "
           f"{platform.processor() or platform.machine()}")
-    print(f"polytrope planet, seed {SEED}; tree theta = {args.theta}, quadrupole, leaf_size 8\n")
-
     tree = TreeGravity(theta=args.theta)
+    print(f"polytrope planet, seed {SEED}; tree theta = {tree.theta}, quadrupole, "
+          f"leaf_size {tree.leaf_size}, group_size {tree.group_size}, "
+          f"{tree.multipole_precision} precision multipoles\n")
     direct = DirectGravity()
     tree.compile()  # start-up is measured separately below
 

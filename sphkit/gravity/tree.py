@@ -580,7 +580,9 @@ class TreeGravity(Gravity):
     morning), most of it the walk; with the cache filled (every later
     process) 0.07 s to load the kernels once numba is imported. :meth:`compile` pays it ahead of
     time. Per evaluation afterwards (wall, both cores, polytrope planet,
-    theta = 0.6): 4.5 ms at N = 10^3, 0.10 s at 10^4, 1.1 s at 10^5.
+    theta = 0.6; ``benchmarks/bench_gravity.py``, 2026-12-17): 3.9 ms at
+    N = 10^3, 0.045 s at 10^4, 0.52 s at 10^5; the cold compile then took
+    8.8 s.
 
     Momentum is conserved only to the force error (multipole forces are not
     pairwise antisymmetric); use the direct sum where round-off
