@@ -13,7 +13,10 @@ with the order (:func:`inverse`). The copies are exact, so results are the
 same to the bit.
 
 numba is imported, and the loops compiled (or loaded from numba's disk
-cache), on the first call: only compiled paths call these.
+cache), on the first call: only compiled paths call these. The loops do
+not check their indices: ``order`` must be a permutation of
+``range(len(a))`` (a Morton sort's argsort), as numpy's indexing would
+raise where it is not.
 """
 from __future__ import annotations
 

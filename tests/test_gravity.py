@@ -372,6 +372,42 @@ def test_tree_single_precision_multipoles(planet, tree_cls, units):
     assert np.percentile(err, 99) <= 5e-3
 
 
+def test_tree_single_precision_next_to_a_large_group(tree_cls):
+    """The rounding of the two offsets costs a multipole term eps (1 + 2 w / d)
+    of itself (w the group's half-diagonal, d the node's distance from the
+    group's box). Here a group of 16 sparse particles with small h spans
+    most of the box, and a dense clump holding nearly all the mass lies
+    1e-4 outside it: in single precision its nodes would be off by ~1e-4
+    (measured 9.4e-5 with every node in single precision). The nodes that
+    close to a group go to the double-precision list: 6.0e-7. Seed 3."""
+    print("seed = 3")
+    rng = _rng(3)
+    e = 1e-4
+    sparse = rng.uniform(0.1, 0.45, size=(15, 3))
+    sparse[0] = [0.5 - e, 0.3, 0.3]
+    sparse = np.vstack([[0.0, 0.0, 0.0], sparse])   # the first 16 on the curve: one group
+    clump = 0.5 + e + rng.uniform(0, 0.1 * e, size=(4000, 3))
+    clump[:, 1:] += -0.2
+    x = np.vstack([sparse, clump, [[1.0, 1.0, 1.0]]])
+    m = np.full(len(x), 1.0 / len(x))
+    h = np.concatenate([np.full(16, 1e-3 * e), np.full(4000, 0.01 * e), [0.01]])
+    a1, p1 = tree_cls().accelerations(x, m, h)
+    a2, p2 = tree_cls(multipole_precision="double").accelerations(x, m, h)
+    rel = np.linalg.norm(a1 - a2, axis=1) / np.linalg.norm(a2, axis=1)
+    print(f"single against double: worst {rel.max():.2e}")
+    assert rel.max() <= 2e-6
+    np.testing.assert_allclose(p1, p2, rtol=1e-6)
+
+
+@pytest.mark.parametrize("precision", ["single", "double"])
+def test_tree_massless_particles(precision, tree_cls):
+    """Masses of zero (allowed) pull nothing: zero forces and potential, not NaN
+    (the multipoles' unit of mass is the total, here 0)."""
+    x, _, h = _random_set(300, 8)
+    a, phi = tree_cls(multipole_precision=precision).accelerations(x, np.zeros(300), h)
+    assert np.all(a == 0.0) and np.all(phi == 0.0)
+
+
 @pytest.mark.parametrize("value", ["half", "Single", 32, None])
 def test_bad_multipole_precision(value, tree_cls):
     with pytest.raises(ParameterError, match="multipole_precision") as info:

@@ -66,12 +66,21 @@ Precision: the multipole terms are summed in single precision by default
 (``multipole_precision="single"``), each node stored relative to the
 centre of its group's box and in units of the total mass and the tree's
 side (so that no unit system overflows float32), each particle's sum
-added in double precision; every pair term stays double precision. On
-the 10^4 polytrope this changes a particle's force by 5.0e-7 of itself at
-worst (the same in cgs units), on a 2 x 10^5 collision's state by 3.6e-6
-at worst and 9e-8 median, against the expansion's own 1.5e-3 (99th
-percentile); it takes 17 % less time per call there (medians of 7 calls,
-in turns with double precision; 2 threads). A node of one particle is
+added in double precision; every pair term stays double precision.
+Rounding the two offsets costs a term at most eps (1 + 2 w / d) of itself,
+w the group's half-diagonal and d the node's distance from the group's
+box; the nodes within :data:`NEAR_GROUP` = 0.25 half-diagonals of a group's
+box (rare: close to a large group whose h is small) are summed in double
+precision, so that the bound stays 9 eps (5.4e-7) per term. Measured on
+the 10^4 polytrope: a particle's force changes by 5.0e-7 of itself at
+worst (the same in cgs units); on a 2 x 10^5 collision's state by 3.6e-6
+at worst (where the terms cancel) and 9e-8 median, against the
+expansion's own 1.5e-3 (99th percentile); on a clump 1e-4 outside a
+sparse group's box 7.9e-7 (9.4e-5 before such nodes were kept in double
+precision). It takes 17 % less time per call at 2 x 10^5 (medians of 7
+calls, in turns with double precision; 2 threads). Without quadrupoles
+(``quadrupole=False``) every accepted node joins the double-precision
+Newtonian list and the precision setting changes nothing. A node of one particle is
 not a multipole: it is summed as the exact Newtonian pair. Single
 precision is where GPU tree codes sum their far field too (Bonsai,
 Bedorf et al. 2012).
@@ -299,7 +308,7 @@ def _moments(xs, ms, links, box, cen, side, theta, node, nd0, nd1):
 
 
 def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap, far_only,
-          mscale, lscale, kc, acc, pot, t0, t1):
+          mscale, lscale, kc, near2, acc, pot, t0, t1):
     """Tree walk per group of ``group_size`` consecutive (sorted) particles.
 
     ``tab`` (N, 8) holds each sorted particle's row of
@@ -320,7 +329,12 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
     the centre of the group's box and in units of ``mscale`` (mass) and
     ``lscale`` (length), so that no unit system can overflow single
     precision; the target's offset is formed in double precision before it
-    is rounded, and each sum is scaled back and added in double precision. Every particle of the group then sums the three lists,
+    is rounded, and each sum is scaled back and added in double precision.
+    Rounding the two offsets costs a term ``eps (1 + 2 w / d)`` of itself,
+    ``w`` the group's half-diagonal and ``d`` the node's distance from the
+    group's box: a node with ``d^2 < near2 w^2`` (close to a large group's
+    box) joins a second list, in double precision, so that the bound stays
+    ``eps (1 + 2 / sqrt(near2))``. Every particle of the group then sums the three lists,
     in list order; of the third, the entries beyond 2 max(h_i, h_j) of that
     particle are summed as Newtonian in a vectorised loop, the rest gathered
     and softened (13 % less time at N = 10^5 than softening every entry,
@@ -341,7 +355,9 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
     for t in range(t0, t1):
         stack = np.empty(stack_size, dtype=np.int64)
         mp = np.empty((10, cap), dtype=kc.dtype)  # multipoles: offset, mass, quadrupole
+        mq = np.empty((10, cap))     # the same, in double precision: nodes near the group
         off = np.empty(3, dtype=kc.dtype)         # a target's offset, rounded
+        kd = np.array([0.0, 1.0, 2.5, 0.5])
         nw = np.empty((4, cap))      # Newtonian particles: x, m
         sf = np.empty((8, cap))      # softened candidates: x, m, h, 1/h, (2h)^2, kinv
         sc = np.empty((7, cap))      # those within 2 max(h_i, h_j) of one target
@@ -361,7 +377,9 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
             zx = 0.5 * (glx + gux)
             zy = 0.5 * (gly + guy)
             zz = 0.5 * (glz + guz)
+            w2 = 0.25 * ((gux - glx) ** 2 + (guy - gly) ** 2 + (guz - glz) ** 2)
             nm = 0
+            nq = 0
             nn = 0
             ns = 0
             stack[0] = 0
@@ -381,6 +399,7 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
                     hs2 = 2.0 * max(ghm, node[nd, 10])
                     beyond = gx * gx + gy * gy + gz * gz >= hs2 * hs2
                     accept = False
+                    e2 = 0.0
                     # a node of one particle is that particle: summed exactly as a
                     # Newtonian pair (its quadrupole is zero), like a leaf beyond
                     if beyond and links[nd, 3] - links[nd, 2] > 1:
@@ -388,8 +407,9 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
                         ex = max(glx - cx, 0.0, cx - gux)
                         ey = max(gly - cy, 0.0, cy - guy)
                         ez = max(glz - cz, 0.0, cz - guz)
-                        accept = ex * ex + ey * ey + ez * ez > node[nd, 3]
-                    if accept and use_quad:
+                        e2 = ex * ex + ey * ey + ez * ez
+                        accept = e2 > node[nd, 3]
+                    if accept and use_quad and e2 >= near2 * w2:
                         mp[0, nm] = (cx - zx) * il
                         mp[1, nm] = (cy - zy) * il
                         mp[2, nm] = (cz - zz) * il
@@ -398,6 +418,15 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
                             mp[4 + q, nm] = node[nd, 12 + q] * iq
                         nm += 1
                         full = nm == cap
+                    elif accept and use_quad:
+                        mq[0, nq] = (cx - zx) * il
+                        mq[1, nq] = (cy - zy) * il
+                        mq[2, nq] = (cz - zz) * il
+                        mq[3, nq] = node[nd, 11] * im
+                        for q in range(6):
+                            mq[4 + q, nq] = node[nd, 12 + q] * iq
+                        nq += 1
+                        full = nq == cap
                     elif accept:   # a monopole is a point mass: a Newtonian entry
                         nw[0, nn] = cx
                         nw[1, nn] = cy
@@ -440,33 +469,14 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
                         off[0] = (xi - zx) * il
                         off[1] = (yi - zy) * il
                         off[2] = (zi - zz) * il
-                        fx = off[0]
-                        fy = off[1]
-                        fz = off[2]
-                        c1 = kc[1]
-                        c25 = kc[2]
-                        c05 = kc[3]
-                        bx = kc[0]
-                        by = kc[0]
-                        bz = kc[0]
-                        bp = kc[0]
-                        for k in range(nm):
-                            rx = fx - mp[0, k]
-                            ry = fy - mp[1, k]
-                            rz = fz - mp[2, k]
-                            inv_r2 = c1 / (rx * rx + ry * ry + rz * rz)
-                            inv_r = math.sqrt(inv_r2)
-                            mi = mp[3, k] * inv_r
-                            qrx = mp[4, k] * rx + mp[7, k] * ry + mp[8, k] * rz
-                            qry = mp[7, k] * rx + mp[5, k] * ry + mp[9, k] * rz
-                            qrz = mp[8, k] * rx + mp[9, k] * ry + mp[6, k] * rz
-                            rqr = rx * qrx + ry * qry + rz * qrz
-                            inv_r5 = inv_r * inv_r2 * inv_r2
-                            c7 = (mi + c25 * rqr * inv_r5) * inv_r2
-                            bx += qrx * inv_r5 - c7 * rx
-                            by += qry * inv_r5 - c7 * ry
-                            bz += qrz * inv_r5 - c7 * rz
-                            bp -= mi + c05 * rqr * inv_r5
+                        bx, by, bz, bp = multipole_sum(mp, nm, off[0], off[1], off[2], kc)
+                        if nq > 0:
+                            qx, qy, qz, qp = multipole_sum(mq, nq, (xi - zx) * il,
+                                                           (yi - zy) * il, (zi - zz) * il, kd)
+                            bx += qx
+                            by += qy
+                            bz += qz
+                            bp += qp
                         ax = fa * bx
                         ay = fa * by
                         az = fa * bz
@@ -495,6 +505,7 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
                         acc[i, 2] += az
                         pot[i] += ph
                     nm = 0
+                    nq = 0
                     nn = 0
                     ns = 0
                     if sp == 0:
@@ -502,11 +513,50 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
     return acc, pot
 
 
+def _multipole_sum(mp, nm, fx, fy, fz, kc):
+    """``(a_x, a_y, a_z, phi)``, in units of the list's, at offset ``f`` from
+    the ``nm`` multipoles of ``mp`` (rows: offset, mass, quadrupole xx, yy,
+    zz, xy, xz, yz), in the precision of ``mp``, ``f`` and the constants
+    ``kc`` (0, 1, 2.5, 0.5)."""
+    c1 = kc[1]
+    c25 = kc[2]
+    c05 = kc[3]
+    bx = kc[0]
+    by = kc[0]
+    bz = kc[0]
+    bp = kc[0]
+    for k in range(nm):
+        rx = fx - mp[0, k]
+        ry = fy - mp[1, k]
+        rz = fz - mp[2, k]
+        inv_r2 = c1 / (rx * rx + ry * ry + rz * rz)
+        inv_r = math.sqrt(inv_r2)
+        mi = mp[3, k] * inv_r
+        qrx = mp[4, k] * rx + mp[7, k] * ry + mp[8, k] * rz
+        qry = mp[7, k] * rx + mp[5, k] * ry + mp[9, k] * rz
+        qrz = mp[8, k] * rx + mp[9, k] * ry + mp[6, k] * rz
+        rqr = rx * qrx + ry * qry + rz * qrz
+        inv_r5 = inv_r * inv_r2 * inv_r2
+        c7 = (mi + c25 * rqr * inv_r5) * inv_r2
+        bx += qrx * inv_r5 - c7 * rx
+        by += qry * inv_r5 - c7 * ry
+        bz += qrz * inv_r5 - c7 * rz
+        bp -= mi + c05 * rqr * inv_r5
+    return bx, by, bz, bp
+
+
+#: in single precision, the nodes within NEAR_GROUP group half-diagonals of
+#: the group's box are summed in double precision instead (:func:`_walk`):
+#: the offsets' rounding then costs at most eps (1 + 2 / NEAR_GROUP) = 9 eps
+#: of a term, 5.4e-7
+NEAR_GROUP = 0.25
+
 #: groups per task of the walk: its lists are allocated once per task
 WALK_TASK = 32
 
 _KERNELS = None
 candidate_sum = None   # the compiled softened-candidate sum, bound in _kernels()
+multipole_sum = None   # the compiled multipole sum, bound in _kernels()
 
 
 def _kernels():
@@ -518,8 +568,10 @@ def _kernels():
         except ImportError as exc:  # pragma: no cover - numba is a dependency of the tree
             raise ImportError("TreeGravity needs numba (pip install numba); "
                               "DirectGravity needs nothing beyond numpy") from exc
-        global candidate_sum
+        global candidate_sum, multipole_sum
         from ._compiled import FASTMATH, _table, candidate_sum
+        multipole_sum = numba.njit(cache=True, nogil=True, error_model="numpy",
+                                   fastmath=set(FASTMATH), inline="always")(_multipole_sum)
         # threaded loops release the GIL and run on sphkit._threads' pool
         thr = numba.njit(cache=True, nogil=True)
         _KERNELS = types.SimpleNamespace(
@@ -613,11 +665,14 @@ class TreeGravity(Gravity):
         group's box, in units of the total mass and the tree's side (no unit
         system overflows), and its sum is added in double precision; every
         pair term, softened or Newtonian, is double precision either way.
-        Single precision changes the forces by 4e-6 of a particle's force at
-        worst (1e-7 typical), against the expansion's own 1.5e-3 (99th
-        percentile), for 17 % less time per call at 2 x 10^5 particles
-        (module docstring); choose ``"double"`` to compare with the direct
-        sum beyond that, e.g. at theta -> 0.
+        Single precision bounds the rounding at 9 eps (5.4e-7) of each
+        multipole term; measured, it changed a particle's force by up to
+        3.6e-6 of itself (where terms cancel; 1e-7 typical), against the
+        expansion's own 1.5e-3 (99th percentile), for 17 % less time per
+        call at 2 x 10^5 particles (module docstring). Choose ``"double"``
+        to compare with the direct sum beyond that, e.g. at theta -> 0.
+        With ``quadrupole=False`` it changes nothing (monopoles are
+        summed as double-precision Newtonian terms).
 
     References
     ----------
@@ -692,6 +747,9 @@ class TreeGravity(Gravity):
         # each particle's x, m, h, 1/h, (2h)^2, 1/(BAND (2h)^2) in one row (a cache
         # line), computed once rather than at every copy into a group's lists
         tab = np.ascontiguousarray(k.table(xs, ms, hs).T)
+        # the multipoles' unit of mass (any positive number: masses may all be 0)
+        mscale = float(ms.sum())
+        mscale = mscale if mscale > 0.0 else 1.0
         # the lists hold at least one leaf and a monopole: a leaf can exceed
         # leaf_size where particles coincide to the deepest level (a leaf
         # larger than the lists hung the walk before)
@@ -699,6 +757,7 @@ class TreeGravity(Gravity):
         cap = max(2048, int((last[leaves] - first[leaves]).max()) + 1)
         run(k.walk, (g0.size + WALK_TASK - 1) // WALK_TASK, xs, hs, tab, links, node, gbox, gs,
             bool(self.quadrupole), 8 * (LEVELS + 2), cap, bool(far_only),
-            float(ms.sum()), side, np.array([0.0, 1.0, 2.5, 0.5], dtype=self._dtype()), acc, pot)
+            mscale, side, np.array([0.0, 1.0, 2.5, 0.5], dtype=self._dtype()),
+            NEAR_GROUP ** 2 if self.multipole_precision == "single" else 0.0, acc, pot)
         G = float(self.G)
         return scatter(G * acc, order), scatter(G * pot, order)
