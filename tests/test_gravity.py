@@ -399,6 +399,32 @@ def test_tree_single_precision_next_to_a_large_group(tree_cls):
     np.testing.assert_allclose(p1, p2, rtol=1e-6)
 
 
+@pytest.mark.parametrize("far_only", [False, True])
+def test_gravity_bit_identical_for_any_thread_count(planet, tree_cls, far_only):
+    """The tree (both precisions) and the compiled direct sum give the same
+    bits on one thread and on every thread the machine allows (each group's
+    or tile's sums are one fixed sequence of operations, whichever thread
+    runs it)."""
+    from sphkit import set_threads
+    from sphkit._threads import max_threads
+    if max_threads() < 2:
+        pytest.skip("one core: nothing to compare")
+    x, m, h = planet[:3]
+    x, m, h = x[:3000], m[:3000], h[:3000]
+    solvers = [tree_cls(), tree_cls(multipole_precision="double"), DirectGravity()]
+    results = []
+    try:
+        for nt in sorted({1, 2, max_threads()}):
+            set_threads(nt)
+            results.append([g.accelerations(x, m, h, far_only=far_only) for g in solvers])
+    finally:
+        set_threads(None)
+    for other in results[1:]:
+        for (a0, p0), (a1, p1) in zip(results[0], other):
+            np.testing.assert_array_equal(a1, a0)
+            np.testing.assert_array_equal(p1, p0)
+
+
 @pytest.mark.parametrize("precision", ["single", "double"])
 def test_tree_massless_particles(precision, tree_cls):
     """Masses of zero (allowed) pull nothing: zero forces and potential, not NaN
