@@ -409,24 +409,18 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
                         ez = max(glz - cz, 0.0, cz - guz)
                         e2 = ex * ex + ey * ey + ez * ez
                         accept = e2 > node[nd, 3]
-                    if accept and use_quad and e2 >= near2 * w2:
-                        mp[0, nm] = (cx - zx) * il
-                        mp[1, nm] = (cy - zy) * il
-                        mp[2, nm] = (cz - zz) * il
-                        mp[3, nm] = node[nd, 11] * im
-                        for q in range(6):
-                            mp[4 + q, nm] = node[nd, 12 + q] * iq
-                        nm += 1
-                        full = nm == cap
-                    elif accept and use_quad:
-                        mq[0, nq] = (cx - zx) * il
-                        mq[1, nq] = (cy - zy) * il
-                        mq[2, nq] = (cz - zz) * il
-                        mq[3, nq] = node[nd, 11] * im
-                        for q in range(6):
-                            mq[4 + q, nq] = node[nd, 12 + q] * iq
-                        nq += 1
-                        full = nq == cap
+                    if accept and use_quad:
+                        ox = (cx - zx) * il
+                        oy = (cy - zy) * il
+                        oz = (cz - zz) * il
+                        if e2 >= near2 * w2:
+                            store_multipole(mp, nm, node, nd, ox, oy, oz, im, iq)
+                            nm += 1
+                            full = nm == cap
+                        else:
+                            store_multipole(mq, nq, node, nd, ox, oy, oz, im, iq)
+                            nq += 1
+                            full = nq == cap
                     elif accept:   # a monopole is a point mass: a Newtonian entry
                         nw[0, nn] = cx
                         nw[1, nn] = cy
@@ -513,6 +507,18 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
     return acc, pot
 
 
+def _store_multipole(mp, k, node, nd, ox, oy, oz, im, iq):
+    """Column ``k`` of a multipole list: node ``nd`` at offset ``o`` (in
+    units of the list's length), its mass times ``im`` and quadrupole times
+    ``iq`` (rounded to the list's precision)."""
+    mp[0, k] = ox
+    mp[1, k] = oy
+    mp[2, k] = oz
+    mp[3, k] = node[nd, 11] * im
+    for q in range(6):
+        mp[4 + q, k] = node[nd, 12 + q] * iq
+
+
 def _multipole_sum(mp, nm, fx, fy, fz, kc):
     """``(a_x, a_y, a_z, phi)``, in units of the list's, at offset ``f`` from
     the ``nm`` multipoles of ``mp`` (rows: offset, mass, quadrupole xx, yy,
@@ -557,6 +563,7 @@ WALK_TASK = 32
 _KERNELS = None
 candidate_sum = None   # the compiled softened-candidate sum, bound in _kernels()
 multipole_sum = None   # the compiled multipole sum, bound in _kernels()
+store_multipole = None
 
 
 def _kernels():
@@ -568,10 +575,12 @@ def _kernels():
         except ImportError as exc:  # pragma: no cover - numba is a dependency of the tree
             raise ImportError("TreeGravity needs numba (pip install numba); "
                               "DirectGravity needs nothing beyond numpy") from exc
-        global candidate_sum, multipole_sum
+        global candidate_sum, multipole_sum, store_multipole
         from ._compiled import FASTMATH, _table, candidate_sum
-        multipole_sum = numba.njit(cache=True, nogil=True, error_model="numpy",
-                                   fastmath=set(FASTMATH), inline="always")(_multipole_sum)
+        inline = numba.njit(cache=True, nogil=True, error_model="numpy",
+                            fastmath=set(FASTMATH), inline="always")
+        multipole_sum = inline(_multipole_sum)
+        store_multipole = inline(_store_multipole)
         # threaded loops release the GIL and run on sphkit._threads' pool
         thr = numba.njit(cache=True, nogil=True)
         _KERNELS = types.SimpleNamespace(
