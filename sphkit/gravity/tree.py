@@ -80,9 +80,9 @@ sparse group's box 7.9e-7 (9.4e-5 before such nodes were kept in double
 precision). It takes 17 % less time per call at 2 x 10^5 (medians of 7
 calls, in turns with double precision; 2 threads). Without quadrupoles
 (``quadrupole=False``) every accepted node joins the double-precision
-Newtonian list and the precision setting changes nothing. A node of one particle is
-not a multipole: it is summed as the exact Newtonian pair. Single
-precision is where GPU tree codes sum their far field too (Bonsai,
+Newtonian list and the precision setting changes nothing. A node of one
+particle is not a multipole: it is summed as the exact Newtonian pair.
+Single precision is where GPU tree codes sum their far field too (Bonsai,
 Bedorf et al. 2012).
 
 Near field: with ``far_only=True`` (what :class:`~sphkit.Simulation` asks
@@ -334,10 +334,10 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
     ``w`` the group's half-diagonal and ``d`` the node's distance from the
     group's box: a node with ``d^2 < near2 w^2`` (close to a large group's
     box) joins a second list, in double precision, so that the bound stays
-    ``eps (1 + 2 / sqrt(near2))``. Every particle of the group then sums the three lists,
-    in list order; of the third, the entries beyond 2 max(h_i, h_j) of that
-    particle are summed as Newtonian in a vectorised loop, the rest gathered
-    and softened (13 % less time at N = 10^5 than softening every entry,
+    ``eps (1 + 2 / sqrt(near2))``. Every particle of the group then sums
+    the lists, in list order; of the softened candidates, the entries
+    beyond 2 max(h_i, h_j) of that particle are summed as Newtonian in a
+    vectorised loop, the rest gathered and softened (13 % less time at N = 10^5 than softening every entry,
     measured one after the other, 0.81 against 0.93 s).
     A list that fills up is summed and emptied, and the walk goes on.
 
