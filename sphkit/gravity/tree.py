@@ -734,7 +734,10 @@ class TreeGravity(Gravity):
         xs = gather(x, order, inverse(order))
         ms = np.ascontiguousarray(m[order])
         hs = np.ascontiguousarray(h[order])
-        cap = 2 * (n // int(self.leaf_size)) + 64
+        # an octree holds 1.4-4.5 nodes per leaf_size particles (measured on
+        # a collision, a polytrope and a random set, leaf_size 1-32): room for
+        # 6 lets the first build succeed (2 made every call build twice)
+        cap = 6 * (n // int(self.leaf_size)) + 64
         while True:
             links, cen, used = k.build(keys, lo, side, int(self.leaf_size), LEVELS, cap)
             if used:
