@@ -38,6 +38,19 @@ def test_gather_converts_and_leaves_the_input():
     assert np.array_equal(a_f, a)
 
 
+def test_read_only_rows_reach_the_compiled_loop():
+    """A read-only float64 C array is not copied before the loop (unlike the
+    converted case above): the loop must take it as it is."""
+    rng = np.random.default_rng(SEED)
+    a = rng.normal(size=(200, 3))
+    a.setflags(write=False)
+    order = rng.permutation(200)
+    assert np.array_equal(gather(a, order, inverse(order)), a[order])
+    expected = np.empty_like(a)
+    expected[order] = a
+    assert np.array_equal(scatter(a, order), expected)
+
+
 def test_a_wrong_length_is_numpys_error():
     order = np.arange(4)
     with pytest.raises(IndexError):
