@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/bench_course_method.py              # all three baselines, 3 reps of sphkit
-    python benchmarks/bench_course_method.py --no-loops   # skip the pure-Python loop (~30 s)
+    python benchmarks/bench_course_method.py --no-loops   # skip the pure-Python loop (~15 s)
 
 The course report integrated its tube by brute force: every particle
 against every other, each right-hand side. This script runs that method on
@@ -25,6 +25,13 @@ is the integration alone (set-up excluded) for every row; the table gives
 each method's time, its ratio to sphkit's default run, and the largest
 difference of the final density from sphkit's, which shows that every row
 computed the same tube.
+
+This VM's speed drifts by up to 2x within minutes, and not alike for numpy
+and the interpreter, so the ratio of two runs minutes apart is partly the
+drift. The python loops therefore also run in blocks of their steps, each
+block followed by one default sphkit run (``--pairs``, default 10); the
+"paired" line gives the median and range of block time (scaled to the whole
+run) over the run that followed it.
 """
 from __future__ import annotations
 
@@ -120,7 +127,9 @@ def rhs_numpy(x, v, u, m, h, fixed):
     return a, du, rho
 
 
-def rk4(rhs, x, v, u, m, h, fixed, dt, steps, lists):
+def rk4(rhs, x, v, u, m, h, fixed, dt, steps, lists, block=0, between=None):
+    """The course method's RK4; with ``block``, ``between()`` is called after
+    every ``block`` steps, outside the timed blocks, whose times are returned."""
     conv = (lambda a: list(map(float, a))) if lists else np.asarray
     x, v, u = conv(x), conv(v), conv(u)
 
@@ -129,7 +138,8 @@ def rk4(rhs, x, v, u, m, h, fixed, dt, steps, lists):
         return np.asarray(v, float), np.asarray(a, float), np.asarray(du, float), rho
 
     X, V, U = (np.asarray(z, float) for z in (x, v, u))
-    for _ in range(steps):
+    blocks, t0 = [], time.perf_counter()
+    for step in range(steps):
         k1 = f(conv(X), conv(V), conv(U))
         s2 = (X + 0.5 * dt * k1[0], V + 0.5 * dt * k1[1], U + 0.5 * dt * k1[2])
         k2 = f(*(conv(z) for z in s2))
@@ -140,14 +150,21 @@ def rk4(rhs, x, v, u, m, h, fixed, dt, steps, lists):
         X = X + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
         V = V + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
         U = U + dt / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+        if block and ((step + 1) % block == 0 or step + 1 == steps):
+            blocks.append(time.perf_counter() - t0)
+            if between is not None:
+                between()
+            t0 = time.perf_counter()
     rho = np.asarray(rhs(conv(X), conv(V), conv(U), m, h, fixed)[2], float)
-    return X, rho
+    return X, rho, blocks
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-loops", action="store_true", help="skip the pure-Python loop")
     ap.add_argument("--reps", type=int, default=3, help="best of this many sphkit runs")
+    ap.add_argument("--pairs", type=int, default=10,
+                    help="default runs interleaved with the python loops' steps (the paired ratio)")
     args = ap.parse_args(argv)
 
     sc = get_scenario("shock-tube")
@@ -160,16 +177,19 @@ def main(argv=None):
     fixed = p0.fixed.copy()
     dt, steps = params["dt"], int(round(params["t_end"] / params["dt"]))
 
+    def one_run(engine):
+        sim = Simulation(particles=p0, kernel=base.kernel, eos=base.eos,
+                         viscosity=base.viscosity, integrator=base.integrator,
+                         smoothing=base.smoothing, timestep=base.timestep, engine=engine)
+        rep = sim.run(params["t_end"])
+        return rep.wall_time, sim.particles.rho.copy(), rep.rhs_evals
+
     def sphkit_run(engine):
         best, rho = np.inf, None
         for _ in range(args.reps):
-            sim = Simulation(particles=p0, kernel=base.kernel, eos=base.eos,
-                             viscosity=base.viscosity, integrator=base.integrator,
-                             smoothing=base.smoothing, timestep=base.timestep, engine=engine)
-            rep = sim.run(params["t_end"])
-            best = min(best, rep.wall_time)
-            rho = sim.particles.rho.copy()
-        return best, rho, rep.rhs_evals
+            t, rho, evals = one_run(engine)
+            best = min(best, t)
+        return best, rho, evals
 
     # the compiled engine's cache is warmed by one untimed run
     Simulation(particles=p0, kernel=base.kernel, eos=base.eos, viscosity=base.viscosity,
@@ -180,12 +200,21 @@ def main(argv=None):
     t_c, rho_c, _ = sphkit_run("compiled")
     rows.append(("sphkit, engine compiled", t_c, rho_c))
     t0 = time.perf_counter()
-    _, rho = rk4(rhs_numpy, x, v, u, m, h, fixed, dt, steps, lists=False)
+    _, rho, _ = rk4(rhs_numpy, x, v, u, m, h, fixed, dt, steps, lists=False)
     rows.append(("course method, numpy N x N", time.perf_counter() - t0, rho))
+    paired = []
     if not args.no_loops:
-        t0 = time.perf_counter()
-        _, rho = rk4(rhs_loops, x, v, u, m, h, fixed, dt, steps, lists=True)
-        rows.append(("course method, python loops", time.perf_counter() - t0, rho))
+        # this VM's speed drifts by up to 2x within minutes, and not alike for
+        # numpy and for the interpreter: a default sphkit run follows every
+        # block of the loops' steps, and each block (scaled to the whole run)
+        # is set against the run that follows it
+        block = max(1, steps // args.pairs)
+        runs = []
+        _, rho, blocks = rk4(rhs_loops, x, v, u, m, h, fixed, dt, steps, lists=True,
+                             block=block, between=lambda: runs.append(one_run("numpy")[0]))
+        rows.append(("course method, python loops", sum(blocks), rho))
+        nsteps = [block] * (len(blocks) - 1) + [steps - block * (len(blocks) - 1)]
+        paired = [b * steps / k / t for b, k, t in zip(blocks, nsteps, runs)]
 
     import numba
     print("# bench_course_method: `sphkit run shock-tube` against the O(N^2) method")
@@ -197,6 +226,11 @@ def main(argv=None):
     print("|---|---:|---:|---:|")
     for name, t, rho in rows:
         print(f"| {name} | {t:.4g} | {t / t_np:.3g} | {np.max(np.abs(rho - rho_ref)):.2e} |")
+    if paired:
+        q = np.percentile(paired, [0, 50, 100])
+        print(f"\npaired: the python loops against the default run (numpy path) that follows "
+              f"each block of {block} of their steps, {len(paired)} pairs: median {q[1]:.3g}x "
+              f"(range {q[0]:.3g}-{q[2]:.3g}x)")
 
 
 if __name__ == "__main__":

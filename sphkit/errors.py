@@ -115,11 +115,12 @@ def format_indices(indices, limit: int = 8) -> str:
     return f"[{head}]"
 
 
-def all_finite(a) -> bool:
-    """Whether the array ``a`` holds no inf or nan, by its sum: a finite sum has
+def all_finite(*arrays) -> bool:
+    """Whether the arrays hold no inf or nan, by their sums: a finite sum has
     neither (the cheap first test of the guards, which then search particle
-    by particle only when it fails). Overflow of a finite sum and inf - inf
-    warn nothing and never raise, whatever numpy's error state."""
+    by particle only when it fails; an overflowing sum of finite values only
+    sends them there). Overflow and inf - inf warn nothing and never raise,
+    whatever numpy's error state."""
     with np.errstate(over="ignore", invalid="ignore"):
-        return bool(np.isfinite(np.add.reduce(a, axis=None)))
+        return all(np.isfinite(np.add.reduce(a, axis=None)) for a in arrays)
 

@@ -22,6 +22,8 @@ energy exactly in the time-continuous limit.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .neighbours import Pairs
@@ -37,27 +39,45 @@ def pair_sum(n: int, pairs: Pairs, wi, wj=None):
     return out
 
 
+def _uniform(a) -> bool:
+    """Whether every entry of the (non-empty) array ``a`` is the same."""
+    return bool(a.size) and a[0] == a.min() == a.max()
+
+
 def pair_mean_h(h, pairs: Pairs):
     """:math:`\bar h_{ij} = (h_i + h_j)/2` of every pair (no gathers when all h are equal)."""
-    if h.size and h[0] == h.min() == h.max():
+    if _uniform(h):
         return np.full(len(pairs), float(h[0]))
-    return 0.5 * (h[pairs.i] + h[pairs.j])
+    return 0.5 * (h.take(pairs.i) + h.take(pairs.j))
 
 
 def density_sum(kernel, pairs: Pairs, m, h):
     r""":math:`\rho_i = m_i W(0, h_i) + \sum_{j\ne i} m_j W(r_{ij}, \bar h_{ij})`."""
-    hij = pair_mean_h(h, pairs)
-    w = kernel.w(pairs.r, hij)
-    return m * kernel.w0(h) + pair_sum(m.size, pairs, m[pairs.j] * w, m[pairs.i] * w)
+    # one h for all: the kernel's normalisation is a number, not an array
+    w = kernel.w(pairs.r, float(h[0]) if _uniform(h) else 0.5 * (h.take(pairs.i) + h.take(pairs.j)))
+    if _uniform(m):
+        return m * kernel.w0(h) + float(m[0]) * pair_sum(m.size, pairs, w)
+    return m * kernel.w0(h) + pair_sum(m.size, pairs, m.take(pairs.j) * w, m.take(pairs.i) * w)
 
 
 class ForceResult:
-    """Accelerations, energy rates and per-particle signal speeds."""
+    """Accelerations, energy rates and per-particle signal speeds.
 
-    __slots__ = ("a", "dudt", "vsig")
+    ``vsig`` may be given as a function of no arguments, called on the first
+    read (only the CFL constraint reads it, once per step: an RK4 step makes
+    four evaluations).
+    """
+
+    __slots__ = ("a", "dudt", "_vsig")
 
     def __init__(self, a, dudt, vsig):
-        self.a, self.dudt, self.vsig = a, dudt, vsig
+        self.a, self.dudt, self._vsig = a, dudt, vsig
+
+    @property
+    def vsig(self):
+        if callable(self._vsig):
+            self._vsig = self._vsig()
+        return self._vsig
 
 
 def pair_sum_vec(n, dim, pairs, fi, fj):
@@ -88,40 +108,62 @@ def hydro_forces(kernel, pairs: Pairs, v, m, rho, p, c, h, viscosity=None,
         with the pair-mean kernel gradient.
     """
     n, dim = v.shape
-    i, j, r = pairs.i, pairs.j, pairs.r
-    rsafe = np.where(r > 0, r, 1.0)
-    e = pairs.dx / rsafe[:, None]                       # unit vector from j to i
-    vij = v[i] - v[j]
-    vr = np.einsum("pk,pk->p", vij, pairs.dx)
-    Pi_ = p / (rho * rho)
-    hij = pair_mean_h(h, pairs)
+    i, j, r, dx = pairs.i, pairs.j, pairs.r, pairs.dx
+    # (1D arrays are gathered with take, which is several times faster than
+    # fancy indexing for (N, dim) arrays and as fast for (N,) ones)
+    with np.errstate(divide="ignore"):
+        rinv = np.where(r > 0, 1.0 / r, 0.0)            # 1/r; coincident pairs exert nothing
+    if dim == 1:
+        vr = (v[:, 0].take(i) - v[:, 0].take(j)) * dx[:, 0]
+    else:
+        vr = np.einsum("pk,pk->p", v.take(i, axis=0) - v.take(j, axis=0), dx)   # v_ij . x_ij
+    A = p / (rho * rho) if omega is None else p / (omega * rho * rho)
+    Ai, Aj = A.take(i), A.take(j)
+    h_one = _uniform(h)
+    hij = np.full(len(pairs), float(h[0])) if h_one else 0.5 * (h.take(i) + h.take(j))
     if omega is None:
-        g = kernel.dw_dr(r, hij)                         # grad_i W_ij = g e
+        g = kernel.dw_dr(r, float(h[0]) if h_one else hij)   # grad_i W_ij = g x_ij / r
         gi = gj = g
-        Ai, Aj = Pi_[i], Pi_[j]
     else:
-        gi = kernel.dw_dr(r, h[i])
-        gj = kernel.dw_dr(r, h[j])
+        gi = kernel.dw_dr(r, h.take(i))
+        gj = kernel.dw_dr(r, h.take(j))
         g = 0.5 * (gi + gj)
-        Ai, Aj = Pi_[i] / omega[i], Pi_[j] / omega[j]
-    cij = 0.5 * (c[i] + c[j])
+    cij = 0.5 * (c.take(i) + c.take(j))
+    # scalar factors along x_ij / r:  a_i -= m_j F x_ij / r,  a_j += m_i F x_ij / r,
+    # du_i/dt = m_j Fi v_ij.x_ij / r,  du_j/dt = m_i Fj v_ij.x_ij / r,  F = Fi + Fj
     if viscosity is not None:
-        visc, vs = viscosity.pi(vr, r * r, hij, 0.5 * (rho[i] + rho[j]), cij)
+        visc, vs = viscosity.pi(vr, r * r, hij, 0.5 * (rho.take(i) + rho.take(j)), cij)
+        half_visc = 0.5 * visc * g
+        Fi = Ai * gi + half_visc
+        Fj = Aj * gj + half_visc
     else:
-        visc, vs = 0.0, cij
-    # scalar force factor along e:  a_i -= m_j F e,  a_j += m_i F e
-    Fi = Ai * gi
-    Fj = Aj * gj
-    half_visc = 0.5 * visc * g
-    F = Fi + Fj + 2.0 * half_visc
-    fe = F[:, None] * e
-    mi, mj = m[i], m[j]
-    a = pair_sum_vec(n, dim, pairs, -mj[:, None] * fe, mi[:, None] * fe)
-    # v_ij . grad_i W_ij = (v_ij . e) g
-    ve = vr / rsafe
-    dudt = pair_sum(n, pairs, mj * (Fi + half_visc) * ve, mi * (Fj + half_visc) * ve)
+        vs = cij
+        Fi = Ai * gi
+        Fj = Aj * gj
+    Fr = (Fi + Fj) * rinv
+    ve = vr * rinv                                       # v_ij . x_ij / r
+    a = np.empty((n, dim))
+    if _uniform(m):
+        m0 = float(m[0])
+        for k in range(dim):
+            f = Fr * dx[:, k]
+            a[:, k] = m0 * (np.bincount(j, weights=f, minlength=n)
+                            - np.bincount(i, weights=f, minlength=n))
+        dudt = m0 * pair_sum(n, pairs, Fi * ve, Fj * ve)
+    else:
+        mi, mj = m.take(i), m.take(j)
+        for k in range(dim):
+            f = Fr * dx[:, k]
+            a[:, k] = (np.bincount(j, weights=mi * f, minlength=n)
+                       - np.bincount(i, weights=mj * f, minlength=n))
+        dudt = pair_sum(n, pairs, mj * Fi * ve, mi * Fj * ve)
+    return ForceResult(a, dudt, functools.partial(_signal_speed, c, i, j, vs))
+
+
+def _signal_speed(c, i, j, vs):
+    r""":math:`v_{sig,i} = \max(c_i, \max_j v_{sig,ij})`."""
     vsig = c.copy()
-    if len(pairs):
+    if i.size:
         np.maximum.at(vsig, i, vs)
         np.maximum.at(vsig, j, vs)
-    return ForceResult(a, dudt, vsig)
+    return vsig

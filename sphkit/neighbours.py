@@ -14,7 +14,7 @@ from scipy.spatial import cKDTree
 
 from .errors import ParameterError
 
-__all__ = ["Pairs", "Box", "find_pairs"]
+__all__ = ["Pairs", "Box", "PairCache", "find_pairs"]
 
 
 @attrs.define(frozen=True)
@@ -81,13 +81,21 @@ def _tree(x, box):
 
 
 def _separation(x, i, j, box):
-    dx = x[i] - x[j]
+    dx = x.take(i, axis=0) - x.take(j, axis=0)     # (take: faster than x[i] for (N, dim))
     if box is not None and any(box.periodic):
         L = box.length
         for k, p in enumerate(box.periodic):
             if p:
                 dx[:, k] -= L[k] * np.round(dx[:, k] / L[k])
     return dx
+
+
+def _norm(dx):
+    """|dx| of every row, as ``sqrt(dx . dx)`` (in 1D without einsum's overhead; the same bits)."""
+    if dx.shape[1] == 1:
+        d = dx[:, 0]
+        return np.sqrt(d * d)
+    return np.sqrt(np.einsum("ij,ij->i", dx, dx))
 
 
 def _pairs_sorted_1d(x, reach):
@@ -139,8 +147,88 @@ def _pairs_sorted_1d(x, reach):
     return order[lo_s], order[hi_s]
 
 
+class _Sweep:
+    """One 1D search with a skin: the particles' sorted order, every pair of
+    sorted positions (k, k') with k < k' < ``end[k]`` (as particle indices
+    ``i < j``, in the order a new sweep lists them), valid for ``reach``."""
+
+    __slots__ = ("order", "end", "i", "j", "reach")
+
+    def __init__(self, x, reach, skin):
+        n = x.size
+        self.order = order = np.argsort(x, kind="stable")
+        xs = x[order]
+        k = np.arange(n)
+        # with _pairs_sorted_1d's margin for the rounding of x + R: a superset
+        R = reach * (1.0 + skin) * (1.0 + 1e-12) + 4.0 * np.finfo(float).eps * float(np.abs(xs).max())
+        self.end = end = np.searchsorted(xs, xs + R, side="left")
+        cnt = end - k - 1
+        a = np.repeat(k, cnt)
+        b = np.arange(a.size) + np.repeat(k + 1 - (np.cumsum(cnt) - cnt), cnt)
+        i, j = order[a], order[b]
+        self.i, self.j = np.minimum(i, j), np.maximum(i, j)
+        self.reach = reach
+
+    def covers(self, x, reach) -> bool:
+        """Whether the listed pairs hold every pair of ``x`` within ``reach``, each
+        run in the order a new sweep would list it: the sorted order is the same
+        (strictly increasing, so a new stable sort finds it too), and the first
+        unlisted partner of every particle is at ``sqrt(d^2) >= reach``, as the
+        caller measures (distances grow along the sorted order)."""
+        if reach != self.reach or x.size != self.order.size:
+            return False
+        xs = x.take(self.order)
+        if not (xs[1:] > xs[:-1]).all():
+            return False
+        k = np.flatnonzero(self.end < x.size)
+        d = xs.take(self.end.take(k)) - xs.take(k)
+        return bool((np.sqrt(d * d) >= reach).all())
+
+
+@attrs.define(eq=False)
+class PairCache:
+    """Reuses a 1D search between evaluations when a new one would list the same pairs.
+
+    For open 1D boundaries and one h (the shock tube), :func:`find_pairs` with
+    a cache searches within ``(1 + skin)`` times the reach and keeps that
+    sorted sweep; later calls check in O(N) that it still holds every pair
+    within the reach, run by run in the order a new search lists them (same
+    sorted order, first unlisted partner out of reach), and then only filter
+    it. The pairs, and so every sum over them, are bit-identical to a new
+    search's; any other case searches anew. A :class:`~sphkit.smoothing.ConstantH`
+    policy keeps one.
+
+    Parameters
+    ----------
+    skin : float
+        Extra search radius, relative to the reach; default 0.3.
+    """
+
+    skin: float = attrs.field(default=0.3)
+    #: searches made and reused since creation
+    searches: int = attrs.field(default=0, init=False)
+    reuses: int = attrs.field(default=0, init=False)
+    _sweep: _Sweep | None = attrs.field(default=None, init=False, repr=False)
+
+    @skin.validator
+    def _check_skin(self, attribute, value):
+        if not 0.0 <= value < 10.0:                      # (False for NaN)
+            raise ParameterError(f"PairCache: skin = {value!r}; expected a number in [0, 10)")
+
+    def pairs_1d(self, x, reach):
+        """Candidate pairs ``(i, j)``, ``i < j``, of 1D positions ``x`` within ``reach``."""
+        sweep = self._sweep                      # one reference: a concurrent call may swap it
+        if sweep is not None and sweep.covers(x, reach):
+            self.reuses += 1
+        else:
+            sweep = _Sweep(x, reach, self.skin)
+            self._sweep = sweep
+            self.searches += 1
+        return sweep.i, sweep.j
+
+
 def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = None,
-               symmetric: str = "mean") -> Pairs:
+               symmetric: str = "mean", cache: PairCache | None = None) -> Pairs:
     """All pairs within the kernel support.
 
     Parameters
@@ -157,6 +245,9 @@ def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = N
         Pair criterion: ``r < support * (h_i + h_j)/2`` (the constant-h, mean-h
         scheme) or ``r < support * max(h_i, h_j)`` (grad-h schemes, where
         either particle may see the other).
+    cache : PairCache, optional
+        Reuse an earlier search where it provably gives the same pairs (1D,
+        open, one h); the result is bit-identical either way.
     """
     n = x.shape[0]
     if symmetric not in ("mean", "max"):
@@ -167,8 +258,11 @@ def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = N
     hmax, hmin = float(h.max()), float(h.min())
     dx = r = None
     if x.shape[1] == 1 and (box is None or not any(box.periodic)):
-        i, j = _pairs_sorted_1d(x[:, 0], support * h)
-        i, j = np.minimum(i, j), np.maximum(i, j)   # ordered in x, not yet i < j
+        if cache is not None and hmax == hmin:
+            i, j = cache.pairs_1d(x[:, 0], support * hmax)
+        else:
+            i, j = _pairs_sorted_1d(x[:, 0], support * h)
+            i, j = np.minimum(i, j), np.maximum(i, j)   # ordered in x, not yet i < j
     elif hmax <= 1.5 * hmin:
         tree, xs = _tree(x, box)
         ij = tree.query_pairs(support * hmax, output_type="ndarray")
@@ -184,7 +278,7 @@ def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = N
                         count=int(counts.sum()))
         R = support * h
         dx = _separation(x, a, b, box)
-        r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
+        r = _norm(dx)
         # union without sorting: (a, b) with a < b always; with a > b only if b
         # did not find a itself (its list holds what lies within r <= R_b)
         keep = (a < b) | ((a > b) & (r > R[b]))
@@ -194,7 +288,7 @@ def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = N
         dx[flip] *= -1.0
     if dx is None:
         dx = _separation(x, i, j, box)
-        r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
+        r = _norm(dx)
     if hmax == hmin:
         reach = support * hmax
     else:
@@ -204,4 +298,5 @@ def find_pairs(x: np.ndarray, h: np.ndarray, support: float, box: Box | None = N
     i, j = i.astype(np.int64, copy=False), j.astype(np.int64, copy=False)
     if keep.all():
         return Pairs(i, j, dx, r)
-    return Pairs(i[keep], j[keep], dx[keep], r[keep])
+    # (compress: several times faster than boolean indexing for (P, dim) arrays)
+    return Pairs(i.compress(keep), j.compress(keep), dx.compress(keep, axis=0), r.compress(keep))

@@ -47,7 +47,7 @@ class Derived:
     p: np.ndarray
     cs: np.ndarray
     h: np.ndarray
-    vsig: np.ndarray
+    _vsig: np.ndarray = attrs.field(alias="vsig")
     a: np.ndarray
     dudt: np.ndarray
     u: np.ndarray
@@ -64,6 +64,15 @@ class Derived:
                                              eq=False, metadata={"transient": True})
 
     @property
+    def vsig(self) -> np.ndarray:
+        """Signal speed per particle. The numpy path gives it as a function,
+        called here on the first read (the CFL constraint reads one
+        evaluation's of several in a multi-stage step)."""
+        if callable(self._vsig):
+            self._vsig = self._vsig()
+        return self._vsig
+
+    @property
     def phi(self) -> np.ndarray | None:
         """Gravitational potential per unit mass (None without gravity). With
         gravity's near field summed by the compiled engine, its part of the
@@ -77,6 +86,8 @@ class Derived:
 
 def _check_finite(t, x, v, u, where):
     """Raise :class:`NumericalError` naming the first non-finite field and its particles."""
+    if all_finite(x, v, u):
+        return
     for name, arr in (("x", x), ("v", v), ("u", u)):
         if all_finite(arr):
             continue
@@ -315,7 +326,7 @@ class Simulation:
         if eng is None:
             f = hydro_forces(self.kernel, dens.pairs, v, p.m, rho, pr, cs, h,
                              self.viscosity, dens.omega)
-            a, dudt, vsig, n_pairs = f.a, f.dudt, f.vsig, len(dens.pairs)
+            a, dudt, vsig, n_pairs = f.a, f.dudt, f._vsig, len(dens.pairs)   # (vsig deferred)
         else:
             fused = fuse_soft and dens.omega is not None
             a, dudt, vsig, n_pairs = eng.forces(v, pr, cs, grav.G if fused else None,

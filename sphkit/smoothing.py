@@ -13,7 +13,7 @@ import numpy as np
 
 from .hydro import density_sum, pair_sum
 from .errors import ParameterError
-from .neighbours import Pairs, find_pairs
+from .neighbours import PairCache, Pairs, find_pairs
 
 __all__ = ["SmoothingLength", "ConstantH", "AdaptiveH", "DensityResult"]
 
@@ -47,12 +47,16 @@ class ConstantH(SmoothingLength):
     r"""Fixed h per particle; density by summation with the pair-mean h.
 
     :math:`\rho_i = \sum_j m_j W(r_{ij}, (h_i + h_j)/2)` (self term included).
+    In 1D with open ends and one h the pair search is reused between
+    evaluations where it provably lists the same pairs
+    (:class:`~sphkit.neighbours.PairCache`; results are bit-identical).
     """
 
     adaptive: ClassVar[bool] = False
+    _pairs: PairCache = attrs.field(factory=PairCache, init=False, eq=False, repr=False)
 
     def density(self, kernel, x, m, h, box=None) -> DensityResult:
-        pairs = find_pairs(x, h, kernel.support, box, symmetric="mean")
+        pairs = find_pairs(x, h, kernel.support, box, symmetric="mean", cache=self._pairs)
         return DensityResult(density_sum(kernel, pairs, m, h), h, None, pairs)
 
 

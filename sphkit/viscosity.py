@@ -72,6 +72,7 @@ class MonaghanViscosity(Viscosity):
 
     def pi(self, vr, r2, h_ij, rho_ij, c_ij):
         mu = np.minimum(h_ij * vr / (r2 + self.eps * h_ij * h_ij), 0.0)
-        pi = (-self.alpha * c_ij * mu + self.beta * mu * mu) / rho_ij
-        vsig = c_ij + 0.6 * (self.alpha * c_ij - self.beta * mu)
+        q = self.beta * mu - self.alpha * c_ij          # (both terms share it)
+        pi = mu * q / rho_ij                            # (-alpha c mu + beta mu^2) / rho
+        vsig = c_ij - 0.6 * q                           # c + 0.6 (alpha c - beta mu)
         return pi, vsig

@@ -14,7 +14,8 @@ import pytest
 from sphkit.eos import IdealGas
 from sphkit.hydro import density_sum, hydro_forces
 from sphkit.kernels import KERNELS, CubicSpline, get_kernel
-from sphkit.neighbours import Box, Pairs, find_pairs
+from sphkit.errors import ParameterError
+from sphkit.neighbours import Box, PairCache, Pairs, find_pairs
 from sphkit.smoothing import AdaptiveH, ConstantH
 from sphkit.viscosity import MonaghanViscosity
 
@@ -198,6 +199,98 @@ def test_find_pairs_degenerate_inputs():
     with pytest.raises(Exception, match="symmetric = 'min'; expected 'mean' or 'max'"):
         find_pairs(np.zeros((3, 2)), np.ones(3), 2.0, symmetric="min")
 
+
+
+def _same_bits(p, q, label):
+    for f in ("i", "j", "dx", "r"):
+        assert np.array_equal(getattr(p, f), getattr(q, f)), f"{label}: {f} differs"
+
+
+@pytest.mark.parametrize("skin", [0.0, 0.05, 0.3, 2.0])
+def test_pair_cache_gives_a_new_searchs_pairs_to_the_bit(skin):
+    """A PairCache (1D, open, one h) reuses its sweep only where a new search
+    lists the same pairs in the same order: over random moves -- small ones
+    that keep the sorted order, ones that bring new partners within reach,
+    and swaps of neighbours that change the order -- every call equals a
+    search without the cache in every bit, and equals brute force; the cache
+    both reused and searched again."""
+    rng = _rng(40)
+    n, hh = 300, 0.01
+    x = np.sort(rng.uniform(0.0, 3.0, n))[:, None]
+    h = np.full(n, hh)
+    cache = PairCache(skin=skin)
+    for step in range(60):
+        kind = step % 3
+        if kind == 0:      # a small drift, the order kept
+            x = x + rng.normal(0.0, 1e-4, x.shape)
+        elif kind == 1:    # a bigger one: partners come within reach
+            x = x + rng.normal(0.0, 2e-3, x.shape)
+        else:              # two neighbours in x trade places
+            order = np.argsort(x[:, 0])
+            a = order[rng.integers(0, n - 1)]
+            b = order[np.searchsorted(x[order, 0], x[a, 0]) + 1]
+            x = x.copy()
+            x[[a, b]] = x[[b, a]]
+        got = find_pairs(x, h, 2.0, cache=cache)
+        _same_bits(got, find_pairs(x, h, 2.0), f"skin {skin}, step {step}")
+        _assert_same_pairs(got, _brute_pairs(x, h, 2.0, None, "mean"), f"skin {skin}, step {step}")
+    assert cache.reuses > 0 and cache.searches > 1, (cache.reuses, cache.searches)
+
+
+def test_pair_cache_searches_again_for_a_new_h_or_set_and_checks_its_skin():
+    rng = _rng(41)
+    x = np.sort(rng.uniform(0.0, 1.0, 100))[:, None]
+    cache = PairCache()
+    find_pairs(x, np.full(100, 0.01), 2.0, cache=cache)
+    for h_new, x_new in ((np.full(100, 0.012), x), (np.full(80, 0.01), x[:80])):
+        before = cache.searches
+        got = find_pairs(x_new, h_new, 2.0, cache=cache)
+        assert cache.searches == before + 1
+        _same_bits(got, find_pairs(x_new, h_new, 2.0), "new h or set")
+    for bad in (-0.1, float("nan"), 10.0):
+        with pytest.raises(ParameterError, match="PairCache: skin"):
+            PairCache(skin=bad)
+
+
+def test_shock_tube_with_the_pair_cache_is_bit_identical_to_new_searches():
+    """The default tube reuses its pair search across evaluations (ConstantH
+    keeps a PairCache) and ends in the same state, to the bit, as with a new
+    search in every evaluation."""
+    from sphkit.scenarios import get_scenario
+    sc = get_scenario("shock-tube")
+    params = sc.resolve({})
+    a = sc.build(params)
+    a.run(0.05)
+    b = sc.build(params)
+    object.__setattr__(b.smoothing, "_pairs", None)      # no cache: search every time
+    b.run(0.05)
+    assert a.smoothing._pairs.reuses > a.smoothing._pairs.searches > 0
+    for f in ("x", "v", "u", "rho"):
+        assert np.array_equal(getattr(a.particles, f), getattr(b.particles, f)), f
+
+
+def test_signal_speed_against_brute_force():
+    """vsig_i = max(c_i, max_j vsig_ij) over i's pairs, whether read from the
+    forces (computed on first read) or from a simulation's last evaluation."""
+    rng = _rng(42)
+    x, v, m, u, h = _random_gas(2, 12, rng)
+    kernel, visc = CubicSpline(dim=2), MonaghanViscosity()
+    pairs = find_pairs(x, h, kernel.support)
+    rho = density_sum(kernel, pairs, m, h)
+    eos = IdealGas(gamma=5.0 / 3.0)
+    p, c = eos.pressure(rho, u), eos.sound_speed(rho, u)
+    f = hydro_forces(kernel, pairs, v, m, rho, p, c, h, visc)
+    hij = 0.5 * (h[pairs.i] + h[pairs.j])
+    vr = np.einsum("pk,pk->p", v[pairs.i] - v[pairs.j], pairs.dx)
+    _, vs = visc.pi(vr, pairs.r**2, hij, 0.5 * (rho[pairs.i] + rho[pairs.j]),
+                    0.5 * (c[pairs.i] + c[pairs.j]))
+    want = c.copy()
+    for k in range(len(pairs)):
+        want[pairs.i[k]] = max(want[pairs.i[k]], vs[k])
+        want[pairs.j[k]] = max(want[pairs.j[k]], vs[k])
+    assert (want > c).sum() > 10          # the viscous term raises some
+    np.testing.assert_array_equal(f.vsig, want)
+    np.testing.assert_array_equal(f.vsig, want)       # a second read: the same array
 
 # -- AdaptiveH ----------------------------------------------------------------
 def _gather_density(kernel, x, m, h):
