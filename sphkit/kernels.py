@@ -32,6 +32,15 @@ def _check_dim(instance, attribute, value):
         raise ParameterError(f"{type(instance).__name__}: dim = {value!r}; expected 1, 2 or 3")
 
 
+def _ipow(h, d: int):
+    """``h**d`` for a small integer ``d`` by products: numpy's ``power`` of an
+    array is some 20x slower for d = 3 or 4 (and within an ulp of this)."""
+    out = h
+    for _ in range(d - 1):
+        out = out * h
+    return out
+
+
 @attrs.define(frozen=True)
 class Kernel(abc.ABC):
     """Abstract SPH kernel in ``dim`` dimensions (support ``support * h``)."""
@@ -66,20 +75,20 @@ class Kernel(abc.ABC):
         """Kernel value W(r, h) on arrays (broadcast)."""
         r = np.asarray(r, dtype=float)
         h = np.asarray(h, dtype=float)
-        return self.sigma() / h**self.dim * self.f(r / h)
+        return self.sigma() / _ipow(h, self.dim) * self.f(r / h)
 
     def dw_dr(self, r, h):
         """Radial derivative dW/dr (<= 0 for a monotonic kernel)."""
         r = np.asarray(r, dtype=float)
         h = np.asarray(h, dtype=float)
-        return self.sigma() / h**(self.dim + 1) * self.df(r / h)
+        return self.sigma() / _ipow(h, self.dim + 1) * self.df(r / h)
 
     def dw_dh(self, r, h):
         r"""dW/dh = -\sigma_d h^{-d-1} (d f(q) + q f'(q)), used by grad-h terms."""
         r = np.asarray(r, dtype=float)
         h = np.asarray(h, dtype=float)
         q = r / h
-        return -self.sigma() / h**(self.dim + 1) * (self.dim * self.f(q) + q * self.df(q))
+        return -self.sigma() / _ipow(h, self.dim + 1) * (self.dim * self.f(q) + q * self.df(q))
 
     def w_and_dw_dh(self, r, h):
         """``(W, dW/dh)`` with one evaluation of f and df (the h-iteration's hot path)."""
@@ -87,12 +96,12 @@ class Kernel(abc.ABC):
         h = np.asarray(h, dtype=float)
         q = r / h
         f = self.f(q)
-        norm = self.sigma() / h**self.dim
+        norm = self.sigma() / _ipow(h, self.dim)
         return norm * f, -norm / h * (self.dim * f + q * self.df(q))
 
     def w0(self, h):
         """Self-contribution W(0, h)."""
-        return self.sigma() * float(self.f(np.zeros(1))[0]) / np.asarray(h, dtype=float)**self.dim
+        return self.sigma() * float(self.f(np.zeros(1))[0]) / _ipow(np.asarray(h, dtype=float), self.dim)
 
 
 @attrs.define(frozen=True)

@@ -114,11 +114,12 @@ class AdaptiveH(SmoothingLength):
 
     def _sums(self, kernel, pairs, m, h, n):
         i, j, r = pairs.i, pairs.j, pairs.r
-        wi, dhi = kernel.w_and_dw_dh(r, h[i])   # j as seen by i (zero beyond 2 h_i)
-        wj, dhj = kernel.w_and_dw_dh(r, h[j])
+        wi, dhi = kernel.w_and_dw_dh(r, h.take(i))   # j as seen by i (zero beyond 2 h_i)
+        wj, dhj = kernel.w_and_dw_dh(r, h.take(j))
         w0, dh0 = kernel.w_and_dw_dh(np.zeros(n), h)
-        rho = m * w0 + pair_sum(n, pairs, m[j] * wi, m[i] * wj)
-        drho = m * dh0 + pair_sum(n, pairs, m[j] * dhi, m[i] * dhj)
+        mi, mj = m.take(i), m.take(j)
+        rho = m * w0 + pair_sum(n, pairs, mj * wi, mi * wj)
+        drho = m * dh0 + pair_sum(n, pairs, mj * dhi, mi * dhj)
         return rho, drho
 
     def density(self, kernel, x, m, h, box=None) -> DensityResult:
@@ -179,6 +180,7 @@ class AdaptiveH(SmoothingLength):
 
     def _result(self, kernel, pairs, m, h, rho, drho, active, d):
         omega, failed = self.finish(m, h, rho, drho, active, d)
-        keep = pairs.r < kernel.support * np.maximum(h[pairs.i], h[pairs.j])
-        final = Pairs(pairs.i[keep], pairs.j[keep], pairs.dx[keep], pairs.r[keep])
+        keep = pairs.r < kernel.support * np.maximum(h.take(pairs.i), h.take(pairs.j))
+        final = Pairs(pairs.i.compress(keep), pairs.j.compress(keep),
+                      pairs.dx.compress(keep, axis=0), pairs.r.compress(keep))
         return DensityResult(rho, h, omega, final, failed)
