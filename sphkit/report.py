@@ -16,6 +16,10 @@ class RunReport:
     ----------
     wall_time : float
         Seconds spent in :meth:`Simulation.run` (set-up excluded).
+    output_time : float
+        The part of ``wall_time`` spent at the output times rather than in
+        the steps: the evaluation there, the reference errors, the checks,
+        the observers (snapshots) and the checkpoints.
     steps, rhs_evals : int
         Accepted steps and right-hand-side evaluations.
     binding : dict
@@ -55,6 +59,7 @@ class RunReport:
     t_start: float = 0.0
     t_end: float = 0.0
     wall_time: float = 0.0
+    output_time: float = 0.0
     steps: int = 0
     rhs_evals: int = 0
     dt_min: float = float("inf")
@@ -119,7 +124,8 @@ class RunReport:
             + (f" ({', '.join(self.failed_checks)})" if self.status == "suspect" else "")
             + (f" ({self.error})" if self.error else ""),
             f"  time       t = {self.t_start:.6g} -> {self.t_end:.6g}",
-            f"  cost       {self.wall_time:.3f} s wall, {self.steps} steps, "
+            f"  cost       {self.wall_time:.3f} s wall ({self.output_time:.3f} s of it at the "
+            f"{len(self.conserved)} output times), {self.steps} steps, "
             f"{self.rhs_evals} rhs evals, {1e3 * self.time_per_step:.3f} ms/step",
             f"  timestep   dt in [{self.dt_min:.3g}, {self.dt_max:.3g}] (as proposed; steps cut "
             f"to land on output times not counted); bound by: {bind or '-'}",

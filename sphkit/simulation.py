@@ -579,6 +579,7 @@ class Simulation:
                       "minutes": checkpoint_minutes, "report": report, "evals0": evals0,
                       "done": 0, "last_step": steps0, "last_wall": wall0, "held": None}
         try:
+            t_out0 = time.perf_counter()
             if resume is not None:
                 done = resume.restore(self, report)
                 steps0, evals0 = 0, 0
@@ -610,8 +611,10 @@ class Simulation:
                 self._sync["done"] = done
                 if checkpoint is not None:
                     self._checkpoint(checkpoint, report, done, h_pre, steps0, evals0)
+            report.output_time += time.perf_counter() - t_out0
             for t_out in times[done - 1:]:
                 self.integrator.advance(self, self.t, t_out)
+                t_out0 = time.perf_counter()
                 self.t = t_out
                 self._reset_engine()
                 h_pre = self.particles.h.copy()
@@ -625,6 +628,7 @@ class Simulation:
                 self._sync["done"] = done
                 if checkpoint is not None:
                     self._checkpoint(checkpoint, report, done, h_pre, steps0, evals0)
+                report.output_time += time.perf_counter() - t_out0
         except BaseException as exc:
             held, self._sync = self._sync["held"], None
             if isinstance(exc, KeyboardInterrupt) and held is not None:

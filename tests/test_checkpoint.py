@@ -16,7 +16,7 @@ from sphkit import ParameterError, get_scenario
 from sphkit.checkpoint import load
 from sphkit.observers import Observer
 
-WALL = ("wall_time", "time_per_step")
+WALL = ("wall_time", "output_time", "time_per_step")
 
 
 class StopAt(Observer):

@@ -55,6 +55,27 @@ def test_course_report_tube_rk4_fixed_step_is_within_limit():
     assert rep.status == "ok"
 
 
+def test_report_gives_the_time_spent_at_the_output_times():
+    """``output_time`` is the part of the wall time spent at the output times:
+    an observer that sleeps 0.02 s at each of them (t = 0 and four more)
+    puts at least 0.1 s there, and no more than the whole run; the table
+    says it."""
+    import time as _time
+    from sphkit.observers import Observer
+
+    class Slow(Observer):
+        def observe(self, sim):
+            _time.sleep(0.02)
+
+    sc = get_scenario("shock-tube")
+    params = sc.resolve({"t_end": 0.04})
+    sim = sc.build(params)
+    rep = sim.run(0.04, [0.01, 0.02, 0.03], observers=[Slow()])
+    assert len(rep.conserved) == 5
+    assert 5 * 0.02 <= rep.output_time < rep.wall_time, (rep.output_time, rep.wall_time)
+    assert f"({rep.output_time:.3f} s of it at the 5 output times)" in rep.table()
+
+
 # ----------------------------------------------------------------------
 # each check fails where it should
 # ----------------------------------------------------------------------
