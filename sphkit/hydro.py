@@ -54,7 +54,7 @@ def pair_mean_h(h, pairs: Pairs):
 def density_sum(kernel, pairs: Pairs, m, h):
     r""":math:`\rho_i = m_i W(0, h_i) + \sum_{j\ne i} m_j W(r_{ij}, \bar h_{ij})`."""
     # one h for all: the kernel's normalisation is a number, not an array
-    w = kernel.w(pairs.r, float(h[0]) if _uniform(h) else 0.5 * (h.take(pairs.i) + h.take(pairs.j)))
+    w = kernel.w(pairs.r, float(h[0]) if _uniform(h) else pair_mean_h(h, pairs))
     if _uniform(m):
         return m * kernel.w0(h) + float(m[0]) * pair_sum(m.size, pairs, w)
     return m * kernel.w0(h) + pair_sum(m.size, pairs, m.take(pairs.j) * w, m.take(pairs.i) * w)
@@ -109,8 +109,8 @@ def hydro_forces(kernel, pairs: Pairs, v, m, rho, p, c, h, viscosity=None,
     """
     n, dim = v.shape
     i, j, r, dx = pairs.i, pairs.j, pairs.r, pairs.dx
-    # (1D arrays are gathered with take, which is several times faster than
-    # fancy indexing for (N, dim) arrays and as fast for (N,) ones)
+    # (gathers by take: several times faster than fancy indexing for (N, dim)
+    # arrays, and as fast for (N,) ones)
     with np.errstate(divide="ignore"):
         rinv = np.where(r > 0, 1.0 / r, 0.0)            # 1/r; coincident pairs exert nothing
     if dim == 1:
@@ -119,10 +119,10 @@ def hydro_forces(kernel, pairs: Pairs, v, m, rho, p, c, h, viscosity=None,
         vr = np.einsum("pk,pk->p", v.take(i, axis=0) - v.take(j, axis=0), dx)   # v_ij . x_ij
     A = p / (rho * rho) if omega is None else p / (omega * rho * rho)
     Ai, Aj = A.take(i), A.take(j)
-    h_one = _uniform(h)
-    hij = np.full(len(pairs), float(h[0])) if h_one else 0.5 * (h.take(i) + h.take(j))
+    hij = pair_mean_h(h, pairs)
     if omega is None:
-        g = kernel.dw_dr(r, float(h[0]) if h_one else hij)   # grad_i W_ij = g x_ij / r
+        # grad_i W_ij = g x_ij / r; with one h for all, the kernel's normalisation is a number
+        g = kernel.dw_dr(r, float(h[0]) if _uniform(h) else hij)
         gi = gj = g
     else:
         gi = kernel.dw_dr(r, h.take(i))
