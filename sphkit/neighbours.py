@@ -98,6 +98,21 @@ def _norm(dx):
     return np.sqrt(np.einsum("ij,ij->i", dx, dx))
 
 
+def _with_margin(reach, xs):
+    """``reach`` plus a margin for the rounding of x +- reach, relative to both:
+    a sorted search within it finds a superset of the pairs within ``reach``."""
+    return reach * (1.0 + 1e-12) + 4.0 * np.finfo(float).eps * float(np.abs(xs).max())
+
+
+def _right_runs(k, hi):
+    """Sorted positions ``(a, b)`` with ``k_a < b < hi_a``: every particle's run to its right."""
+    cnt = hi - k - 1
+    a = np.repeat(k, cnt)
+    # entry e of particle k's run is k + 1 + (e - first entry of the run)
+    b = np.arange(a.size) + np.repeat(k + 1 - (np.cumsum(cnt) - cnt), cnt)
+    return a, b
+
+
 def _pairs_sorted_1d(x, reach):
     """1D pairs with |x_i - x_j| < max(reach_i, reach_j), by a sorted sweep,
     and some within a few ulps beyond (of the reach and of x): the caller's
@@ -110,7 +125,7 @@ def _pairs_sorted_1d(x, reach):
     r_exact = float(rs[0])
     # a margin for the rounding of x +- reach, relative to both (the passes find
     # a superset; the caller's distance test decides)
-    rs = rs * (1.0 + 1e-12) + 4.0 * np.finfo(float).eps * float(np.abs(xs).max())
+    rs = _with_margin(rs, xs)
     # right-looking: particle k sees sorted k+1 .. hi_k-1
     hi = np.searchsorted(xs, xs + rs, side="left")
     if uniform:
@@ -128,10 +143,7 @@ def _pairs_sorted_1d(x, reach):
             if not over.any():
                 break
             hi = np.where(over, hi - 1, hi)
-    cnt_r = hi - k - 1
-    a = np.repeat(k, cnt_r)
-    # entry e of particle k's run is k + 1 + (e - first entry of the run)
-    b = np.arange(a.size) + np.repeat(k + 1 - (np.cumsum(cnt_r) - cnt_r), cnt_r)
+    a, b = _right_runs(k, hi)
     if uniform:
         # one reach for all: whoever sees k from the left, k sees too
         return order[a], order[b]
@@ -158,13 +170,8 @@ class _Sweep:
         n = x.size
         self.order = order = np.argsort(x, kind="stable")
         xs = x[order]
-        k = np.arange(n)
-        # with _pairs_sorted_1d's margin for the rounding of x + R: a superset
-        R = reach * (1.0 + skin) * (1.0 + 1e-12) + 4.0 * np.finfo(float).eps * float(np.abs(xs).max())
-        self.end = end = np.searchsorted(xs, xs + R, side="left")
-        cnt = end - k - 1
-        a = np.repeat(k, cnt)
-        b = np.arange(a.size) + np.repeat(k + 1 - (np.cumsum(cnt) - cnt), cnt)
+        self.end = np.searchsorted(xs, xs + _with_margin(reach * (1.0 + skin), xs), side="left")
+        a, b = _right_runs(np.arange(n), self.end)
         i, j = order[a], order[b]
         self.i, self.j = np.minimum(i, j), np.maximum(i, j)
         self.reach = reach
