@@ -81,12 +81,12 @@ def make_sim(particles, gravity, engine):
 def time_steps(sim, spacing, repeats, seed=SEED):
     """Best wall time of one ``derivatives`` call over ``repeats`` perturbed states."""
     rng = np.random.default_rng(seed + 1)
-    x0, v, u = sim.get_state()
+    x0, v, u, w = sim.get_state()
     best = np.inf
     for _ in range(repeats):
         x = x0 + 1e-3 * spacing * rng.standard_normal(x0.shape)
         t0 = time.perf_counter()
-        sim.derivatives(x, v, u, 0.0)
+        sim.derivatives(x, v, u, w, 0.0)
         best = min(best, time.perf_counter() - t0)
         sim.particles.h = sim.last.h    # the next step starts from this h
     return best, sim.last.n_pairs

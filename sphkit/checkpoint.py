@@ -28,6 +28,9 @@ What makes the continuation bit-identical to an uninterrupted run:
   checkpointing or not, so the order of every sum after them does not
   depend on what came before, and a run's results never depend on when
   (or whether) it wrote checkpoints;
+* the per-particle fields (:mod:`sphkit.fields`) are saved as they are,
+  each in its own dtype, with their declarations, and a resumed run
+  refuses a checkpoint whose declarations differ from its own;
 * steps, evaluations, the timestep range and bindings, the h-solve
   failures, the fixed-step factor, the list-build count, the report's
   conserved quantities and errors, and the checks' running state are
@@ -48,12 +51,15 @@ import attrs
 import numpy as np
 
 from .errors import ParameterError
+from .fields import Field
 
 __all__ = ["Checkpoint", "capture", "write", "save", "load", "FORMAT"]
 
 #: format version of the file
-FORMAT = 2
+FORMAT = 3
 _STATE = ("x", "v", "u", "rho")
+#: prefix of the per-particle fields' arrays in the file
+FIELD = "field."
 
 
 def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool = False):
@@ -76,8 +82,10 @@ def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool =
                    for k in ("conserved", "errors", "energy_drift", "momentum_drift",
                              "angular_momentum_drift")},
         "checks": [{"name": c.name, "state": copy.deepcopy(c.state())} for c in sim.checks],
+        "fields": [f.to_dict() for f in p.specs.values()],
     }
     arrays = {k: np.array(getattr(p, k)) for k in _STATE}
+    arrays.update({FIELD + k: np.array(a) for k, a in p.fields.items()})
     arrays["h"] = np.array(h_pre)
     arrays["fixed"] = np.array(p.fixed)
     if mid and sim.last is not None:
@@ -87,7 +95,9 @@ def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool =
             if f.metadata.get("transient"):
                 continue                  # (a deferred part, included by its field's read)
             val = getattr(sim.last, f.alias)
-            if f.alias not in ("m", "n_pairs") and val is not None:
+            if f.metadata.get("mapping") and val is not None:
+                arrays.update({f"last_{f.alias}.{k}": np.array(a) for k, a in val.items()})
+            elif f.alias not in ("m", "n_pairs") and val is not None:
                 arrays["last_" + f.alias] = np.array(val)
     return meta, arrays
 
@@ -137,8 +147,16 @@ class Checkpoint:
         if m["n"] != p.n or m["dim"] != p.dim:
             raise ParameterError(f"checkpoint {self.path}: {m['n']} particles in {m['dim']}D; "
                                  f"the simulation has {p.n} in {p.dim}D (another set-up?)")
+        saved = [Field.from_dict(d) for d in m["fields"]]
+        if saved != list(p.specs.values()):
+            raise ParameterError(
+                f"checkpoint {self.path}: per-particle fields {[f.name for f in saved]} "
+                f"({'; '.join(map(str, saved)) or 'none'}); the simulation declares "
+                f"{[f.name for f in p.specs.values()]} ({'; '.join(map(str, p.specs.values())) or 'none'})"
+                " (another set-up?)")
         for k in _STATE:
             setattr(p, k, self.arrays[k].copy())
+        p.fields = {f.name: self.arrays[FIELD + f.name].copy() for f in saved}
         p.h = self.arrays["h"].copy()
         p.fixed = self.arrays["fixed"].copy()
         sim.t = self.t
@@ -168,10 +186,18 @@ class Checkpoint:
         """A mid-interval checkpoint: the last evaluation back, as it was saved."""
         from .simulation import Derived
 
-        fields = {k[len("last_"):]: v.copy() for k, v in self.arrays.items()
-                  if k.startswith("last_")}
+        fields, mappings = {}, {}
+        for k, v in self.arrays.items():
+            if not k.startswith("last_"):
+                continue
+            name, _, key = k[len("last_"):].partition(".")
+            if key:
+                mappings.setdefault(name, {})[key] = v.copy()
+            else:
+                fields[name] = v.copy()
         if not fields:
             return
+        fields.update(mappings)
         sim.last = Derived(m=sim.particles.m, n_pairs=int(self.meta["n_pairs"]), **fields)
         sim._last_current = bool(self.meta["last_current"])
 

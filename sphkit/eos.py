@@ -12,6 +12,7 @@ from typing import ClassVar
 import attrs
 import numpy as np
 
+from .fields import FieldOwner
 from .errors import ParameterError, NumericalError, format_indices
 
 __all__ = ["EquationOfState", "IdealGas", "Polytrope", "Isothermal", "Tait"]
@@ -43,7 +44,7 @@ def check_state(rho, u=None):
 
 
 @attrs.define(frozen=True)
-class EquationOfState(abc.ABC):
+class EquationOfState(FieldOwner, abc.ABC):
     """Abstract equation of state ``p(rho, u)``, ``c(rho, u)``."""
 
     #: True when p depends on rho alone (u is then not evolved)

@@ -91,7 +91,8 @@ def export_swift(name, overrides=None, out=None) -> dict:
     with OutputDir(out_dir) as od:
         ics = out_dir / "ics.hdf5"
         write_swift_ics(ics, x3, v3, p.m, p.h, p.u, rho=p.rho, units=units, dim=dim,
-                        ids=np.arange(1, p.n + 1, dtype=np.uint64))
+                        ids=np.arange(1, p.n + 1, dtype=np.uint64),
+                        fields={p.specs[k]: a for k, a in p.fields.items()})
         from .io.swift import read_swift_snapshot
         back = read_swift_snapshot(ics, reader="h5py")
         box = back["box_size"]
@@ -106,7 +107,8 @@ def export_swift(name, overrides=None, out=None) -> dict:
                 "shift": None if back.get("shift") is None else
                 np.asarray(back["shift"]).tolist(),
                 "t_end": scenario.t_end(params), "eos": eos, "gamma": gamma,
-                "gravity": gravity, "G": G, "files": ["ics.hdf5", "swift.yml"]}
+                "gravity": gravity, "G": G, "files": ["ics.hdf5", "swift.yml"],
+                "fields": [f.to_dict() for f in p.specs.values()]}
         write_json(out_dir / "export.json", meta)
         od.record(ics, yml, out_dir / "export.json")
     return {**meta, "dir": out_dir, "ics": ics, "params_file": yml}
@@ -119,8 +121,9 @@ def import_swift(export_dir, snapshots, out=None, figures=True):
     ``export.json`` names the scene and its parameters). Returns the output
     folder and the files written.
     """
+    from .fields import Field
     from .io.outdir import OutputDir
-    from .io.swift import read_swift_snapshot
+    from .io.swift import read_swift_fields, read_swift_snapshot
     from .io.vtu import SnapshotWriter
     from .observers import Recorder
     from .particles import Particles
@@ -133,11 +136,15 @@ def import_swift(export_dir, snapshots, out=None, figures=True):
                              "sphkit export wrote") from None
     scenario = get_scenario(meta["scenario"])
     params = scenario.resolve(meta["parameters"])
-    snaps = [read_swift_snapshot(s) for s in snapshots]
+    snaps = [dict(read_swift_snapshot(s), path=s) for s in snapshots]
     if not snaps:
         raise ParameterError("no snapshots given")
     snaps.sort(key=lambda s: s["time"])
     dim = int(meta["dim"])
+    # the constant per-particle fields: SWIFT keeps those it knows (MaterialIDs),
+    # the ICs hold the others; derived and evolved ones SWIFT does not compute
+    specs = [f for f in map(Field.from_dict, meta.get("fields", [])) if f.kind == "constant"]
+    ic_fields = read_swift_fields(Path(export_dir) / "ics.hdf5", specs) if specs else {}
     out_dir = Path(out) if out else Path(export_dir) / "from-swift"
     rec = Recorder()
     with OutputDir(out_dir) as od:
@@ -147,9 +154,16 @@ def import_swift(export_dir, snapshots, out=None, figures=True):
                 raise ParameterError(f"snapshot at t = {s['time']:g} has {s['n']} particles; "
                                      f"the export had {meta['n']}")
             order = np.argsort(s["ids"])          # SWIFT reorders particles: back to ours
+            fields = {}
+            if specs:
+                own = read_swift_fields(s["path"], specs)
+                src = {**{k: v[np.argsort(ic_fields["ids"])] for k, v in ic_fields.items()},
+                       **{k: v[np.argsort(own["ids"])] for k, v in own.items()}}
+                fields = {f: src[f.name] for f in specs if f.name in src}
             parts = Particles(x=s["x"][order][:, :dim], v=s["v"][order][:, :dim],
                               m=s["m"][order], u=s["u"][order], h=s["h"][order],
-                              rho=s["rho"][order] if s.get("rho") is not None else None)
+                              rho=s["rho"][order] if s.get("rho") is not None else None,
+                              fields=fields)
             od.record(writer.write(parts, float(s["time"])))
             rec.times.append(float(s["time"]))
             rec.frames.append({"x": parts.x, "v": parts.v, "u": parts.u, "m": parts.m,

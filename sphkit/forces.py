@@ -12,13 +12,14 @@ import abc
 import attrs
 import numpy as np
 
+from .fields import FieldOwner
 from .errors import ParameterError
 
 __all__ = ["Force", "VelocityDamping", "ConstantAcceleration"]
 
 
 @attrs.define(frozen=True)
-class Force(abc.ABC):
+class Force(FieldOwner, abc.ABC):
     """Abstract body force."""
 
     @abc.abstractmethod

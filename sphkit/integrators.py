@@ -2,10 +2,13 @@ r"""Time integrators.
 
 An integrator advances a :class:`~sphkit.simulation.Simulation` from ``t0``
 to exactly ``t1``. It talks to the simulation through four calls:
-``get_state()`` / ``set_state(x, v, u)``, ``derivatives(x, v, u, t)`` (one
-right-hand-side evaluation, returning ``(a, dudt)``), ``propose_dt()`` (the
-timestep policy on the last evaluation) and ``end_step(t, dt, info)``
-(guards, bookkeeping, observers).
+``get_state()`` / ``set_state(x, v, u, w)``, ``derivatives(x, v, u, w, t)``
+(one right-hand-side evaluation, returning ``(a, dudt, dw)``),
+``propose_dt()`` (the timestep policy on the last evaluation) and
+``end_step(t, dt, info)`` (guards, bookkeeping, observers). ``w`` is the
+(N, k) array of the evolved per-particle fields (:mod:`sphkit.fields`),
+``dw`` their rates; an integrator advances them exactly as it advances
+``u``, and with no such field they are (N, 0) arrays that cost nothing.
 
 Runge-Kutta variants that differ only in coefficients are data: a
 :class:`ButcherTableau` subclass of :class:`ExplicitRK`.
@@ -90,30 +93,29 @@ class ExplicitRK(Integrator):
         t = t0
         A, b, c = self.A, self.b, self.c
         while _remaining(t, t1):
-            x0, v0, u0 = sim.get_state()
+            y0 = sim.get_state()                      # (x, v, u, w)
             ks = []
-            a, du = sim.derivatives(x0, v0, u0, t)
+            a, du, dw = sim.derivatives(*y0, t)
             dt, info = self._step_size(sim, self.dt, t, t1)
-            ks.append((v0, a, du))
+            ks.append((y0[1], a, du, dw))
             for s in range(1, len(b)):
-                x, v, u = x0.copy(), v0.copy(), u0.copy()
-                for q, coef in enumerate(A[s]):
-                    if coef:
-                        kx, kv, ku = ks[q]
-                        x += dt * coef * kx
-                        v += dt * coef * kv
-                        u += dt * coef * ku
-                a, du = sim.derivatives(x, v, u, t + c[s] * dt)
-                ks.append((v, a, du))
-            x, v, u = x0.copy(), v0.copy(), u0.copy()
-            for coef, (kx, kv, ku) in zip(b, ks):
-                if coef:
-                    x += dt * coef * kx
-                    v += dt * coef * kv
-                    u += dt * coef * ku
-            sim.set_state(x, v, u)
+                y = _combine(y0, dt, A[s], ks)
+                a, du, dw = sim.derivatives(*y, t + c[s] * dt)
+                ks.append((y[1], a, du, dw))
+            sim.set_state(*_combine(y0, dt, b, ks))
             t += dt
             sim.end_step(t, dt, info)
+
+
+def _combine(y0, dt, coefs, ks):
+    """``y0 + dt * sum(coef * k)`` for each of (x, v, u, w), in new arrays
+    (the sums in the tableau's order, as a hand-written stage would add them)."""
+    y = [a.copy() for a in y0]
+    for coef, k in zip(coefs, ks):
+        if coef:
+            for a, ka in zip(y, k):
+                a += dt * coef * ka
+    return tuple(y)
 
 
 @attrs.define
@@ -157,7 +159,8 @@ class Leapfrog(Integrator):
         v^{n+1/2} = v^n + \tfrac{dt}{2} a^n,\quad x^{n+1} = x^n + dt\, v^{n+1/2},\quad
         v^{n+1} = v^{n+1/2} + \tfrac{dt}{2} a^{n+1}
 
-    and likewise for u. The forces at :math:`n+1` are evaluated with the
+    and likewise for u and the evolved per-particle fields ``w``. The forces
+    at :math:`n+1` are evaluated with the
     predicted :math:`v^n + dt\,a^n`, :math:`u^n + dt\,\dot u^n` (needed by the
     viscosity and the pressure) and reused as the first kick of the next
     step, so each step costs one right-hand side.
@@ -175,18 +178,19 @@ class Leapfrog(Integrator):
     def advance(self, sim, t0, t1):
         t = t0
         while _remaining(t, t1):
-            x, v, u = sim.get_state()
+            x, v, u, w = sim.get_state()
             cached = sim.cached_derivatives()
             if cached is None:
-                a, du = sim.derivatives(x, v, u, t)
+                a, du, dw = sim.derivatives(x, v, u, w, t)
             else:
-                a, du = cached
+                a, du, dw = cached
             dt, info = self._step_size(sim, self.dt, t, t1)
             vh = v + 0.5 * dt * a
             uh = u + 0.5 * dt * du
+            wh = w + 0.5 * dt * dw
             x = x + dt * vh
-            a1, du1 = sim.derivatives(x, v + dt * a, u + dt * du, t + dt)
-            sim.set_state(x, vh + 0.5 * dt * a1, uh + 0.5 * dt * du1)
+            a1, du1, dw1 = sim.derivatives(x, v + dt * a, u + dt * du, w + dt * dw, t + dt)
+            sim.set_state(x, vh + 0.5 * dt * a1, uh + 0.5 * dt * du1, wh + 0.5 * dt * dw1)
             sim.keep_derivatives()
             t += dt
             sim.end_step(t, dt, info)
@@ -199,7 +203,8 @@ _IVP_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 class SolveIVP(Integrator):
     """Wrapper around :func:`scipy.integrate.solve_ivp` (the report's 3D choice).
 
-    The whole state (x, v and u where it evolves) is one vector. Explicit
+    The whole state (x, v, u where it evolves, and the evolved per-particle
+    fields) is one vector. Explicit
     methods (RK45, DOP853) suit most runs; the implicit Radau and BDF build a
     finite-difference Jacobian of size (2 dim + 1) N squared and are meant
     for small stiff problems.
@@ -233,33 +238,36 @@ class SolveIVP(Integrator):
     def advance(self, sim, t0, t1):
         from scipy.integrate import solve_ivp
 
-        x, v, u = sim.get_state()
-        shape = x.shape
+        x, v, u, w = sim.get_state()
+        shape, wshape = x.shape, w.shape
         nx = x.size
         evolve_u = sim.evolves_u
+        nu = u.size if evolve_u else 0
 
         def unpack(y):
             X = y[:nx].reshape(shape)
             V = y[nx:2 * nx].reshape(shape)
-            U = y[2 * nx:] if evolve_u else u
-            return X, V, U
+            U = y[2 * nx:2 * nx + nu] if evolve_u else u
+            W = y[2 * nx + nu:].reshape(wshape)
+            return X, V, U, W
 
         def fun(t, y):
-            X, V, U = unpack(y)
-            a, du = sim.derivatives(X, V, U, t)
+            X, V, U, W = unpack(y)
+            a, du, dw = sim.derivatives(X, V, U, W, t)
             parts = [V.ravel(), a.ravel()]
             if evolve_u:
                 parts.append(du)
+            parts.append(dw.ravel())
             return np.concatenate(parts)
 
-        y0 = np.concatenate([x.ravel(), v.ravel()] + ([u] if evolve_u else []))
+        y0 = np.concatenate([x.ravel(), v.ravel()] + ([u] if evolve_u else []) + [w.ravel()])
         sol = solve_ivp(fun, (t0, t1), y0, method=self.method, rtol=self.rtol,
                         atol=self.atol, max_step=self.max_step)
         if sol.status != 0:
             raise NumericalError(f"solve_ivp ({self.method}) failed at t = {sol.t[-1]:.6g}: "
                                  f"{sol.message}", t=float(sol.t[-1]), field="solve_ivp")
-        X, V, U = unpack(sol.y[:, -1])
-        sim.set_state(X.copy(), V.copy(), np.array(U, dtype=float))
+        X, V, U, W = unpack(sol.y[:, -1])
+        sim.set_state(X.copy(), V.copy(), np.array(U, dtype=float), W.copy())
         nsteps = max(sol.t.size - 1, 1)
         dt = (t1 - t0) / nsteps
         sim.end_step(t1, dt, StepInfo(dt, f"{self.method} error control", -1), steps=nsteps)

@@ -18,6 +18,7 @@ from typing import ClassVar
 import attrs
 import numpy as np
 
+from .fields import FieldOwner
 from .errors import ParameterError, did_you_mean
 
 __all__ = ["Kernel", "CubicSpline", "WendlandC2", "WendlandC4", "QuinticSpline",
@@ -42,7 +43,7 @@ def _ipow(h, d: int):
 
 
 @attrs.define(frozen=True)
-class Kernel(abc.ABC):
+class Kernel(FieldOwner, abc.ABC):
     """Abstract SPH kernel in ``dim`` dimensions (support ``support * h``)."""
 
     dim: int = attrs.field(default=3, validator=_check_dim)

@@ -75,7 +75,7 @@ class Recorder(Observer):
         exactly (float64), as a Recorder would have kept them (for a resumed run)."""
         import meshio
 
-        from .io.vtu import PVDCollection
+        from .io.vtu import BUILTIN_FIELDS, PVDCollection
 
         rec = cls()
         pvd = PVDCollection.read(pvd_path)
@@ -91,6 +91,10 @@ class Recorder(Observer):
                     frame[k] = np.array(d[k])
             if "acceleration" in d:
                 frame["acceleration"] = np.array(d["acceleration"][:, :dim])
+            known = set(BUILTIN_FIELDS) | {"pressure", "sound_speed", "acceleration"}
+            fields = {k: np.array(a) for k, a in d.items() if k not in known}
+            if fields:
+                frame["fields"] = fields
             rec.times.append(float(t))
             rec.frames.append(frame)
         return rec
@@ -100,6 +104,8 @@ class Recorder(Observer):
         frame = {"x": p.x.copy(), "v": p.v.copy(), "u": p.u.copy(), "m": p.m.copy(),
                  "h": p.h.copy(), "rho": p.rho.copy(), "fixed": p.fixed.copy()}
         frame.update({k: np.array(v) for k, v in sim.output_fields().items()})
+        if p.fields:
+            frame["fields"] = {k: a.copy() for k, a in p.fields.items()}
         self.times.append(sim.t)
         self.frames.append(frame)
 

@@ -44,6 +44,13 @@ class Particles:
         buffers). Default: none.
     ids : (N,) int array, optional
         Persistent particle identifiers; default ``arange(N)``.
+    fields : dict, optional
+        Extra per-particle fields (:mod:`sphkit.fields`): ``{Field: values}``
+        (values an (N,) array, a scalar, or None for the field's default).
+        Afterwards ``fields`` maps each name to its (N,) array and ``specs``
+        each name to its :class:`~sphkit.fields.Field`.
+    specs : dict, optional
+        name -> Field for ``fields`` given by name (as :meth:`copy` does).
     """
 
     x: np.ndarray = attrs.field(converter=_as_2d)
@@ -54,6 +61,8 @@ class Particles:
     rho: np.ndarray | None = attrs.field(default=None)
     fixed: np.ndarray | None = attrs.field(default=None)
     ids: np.ndarray | None = attrs.field(default=None)
+    fields: dict = attrs.field(factory=dict)
+    specs: dict = attrs.field(factory=dict)
 
     def __attrs_post_init__(self):
         n = self.x.shape[0]
@@ -69,7 +78,32 @@ class Particles:
             self.ids = np.arange(n, dtype=np.int64)
         else:
             self.ids = np.asarray(self.ids, dtype=np.int64).ravel()
+        given, self.fields, self.specs = self.fields, {}, dict(self.specs)
+        for key, values in dict(given).items():
+            from .fields import Field
+            if isinstance(key, Field):
+                self.add_field(key, values)
+            elif key in self.specs:
+                self.add_field(self.specs[key], values)
+            else:
+                raise ParticleError(f"field {key!r} has values but no declaration; give it as "
+                                    f"{{Field({key!r}, kind, dtype): values}} "
+                                    "(sphkit.fields.Field)", field=str(key))
         self._check_shapes()
+
+    def add_field(self, spec, values=None) -> "Particles":
+        """Carry the per-particle field ``spec`` (a :class:`~sphkit.fields.Field`)
+        with ``values`` (an (N,) array, a scalar, or None for its default); returns self."""
+        from .fields import Field
+        if not isinstance(spec, Field):
+            raise ParticleError(f"add_field({spec!r}): expected a sphkit.fields.Field")
+        have = self.specs.get(spec.name)
+        if have is not None and have != spec:
+            raise ParticleError(f"field {spec.name!r} is already declared as {have}; "
+                                f"got {spec}", field=spec.name)
+        self.specs[spec.name] = spec
+        self.fields[spec.name] = spec.values(values, self.n)
+        return self
 
     # ------------------------------------------------------------------
     @property
@@ -84,9 +118,10 @@ class Particles:
 
     def copy(self) -> "Particles":
         """A deep copy (arrays are copied)."""
-        return Particles(**{f.name: (None if getattr(self, f.name) is None
-                                     else np.array(getattr(self, f.name)))
-                            for f in attrs.fields(Particles)})
+        arrays = {f.name: (None if getattr(self, f.name) is None
+                           else np.array(getattr(self, f.name)))
+                  for f in attrs.fields(Particles) if f.name not in ("fields", "specs")}
+        return Particles(**arrays, fields={self.specs[k]: v for k, v in self.fields.items()})
 
     def _check_shapes(self):
         n, dim = self.x.shape
@@ -101,12 +136,16 @@ class Particles:
             if a.shape != (n,):
                 raise ParticleError(f"{name} has shape {a.shape}; expected ({n},) "
                                     "to match x", field=name)
+        for name, a in self.fields.items():
+            if a.shape != (n,):
+                raise ParticleError(f"field {name!r} has shape {a.shape}; expected ({n},) "
+                                    "to match x", field=name)
 
     def validate(self, check_duplicates: bool = True) -> "Particles":
         """Check the particles can be simulated; raise :class:`ParticleError` if not.
 
-        Checks: finite x, v, m, u, h; m > 0; h > 0; u >= 0; no two particles at
-        the same position. The error names the field, the first offending
+        Checks: finite x, v, m, u, h and float fields; m > 0; h > 0; u >= 0;
+        no two particles at the same position. The error names the field, the first offending
         values and their indices.
         """
         self._check_shapes()
@@ -120,6 +159,14 @@ class Particles:
                 raise ParticleError(
                     f"{name} is not finite at particle(s) {format_indices(idx)} "
                     f"(value {getattr(self, name)[idx[0]].tolist()!r}); expected finite numbers",
+                    field=name, indices=idx)
+        for name, a in self.fields.items():
+            bad = ~np.isfinite(a) if a.dtype.kind == "f" else None
+            if bad is not None and bad.any():
+                idx = np.flatnonzero(bad)
+                raise ParticleError(
+                    f"field {name!r} is not finite at particle(s) {format_indices(idx)} "
+                    f"(value {a[idx[0]].tolist()!r}); expected finite numbers",
                     field=name, indices=idx)
         for name, ok, expected in (("m", self.m > 0, "m > 0"),
                                    ("h", self.h > 0, "h > 0"),

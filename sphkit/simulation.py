@@ -10,6 +10,7 @@ import numpy as np
 from .analysis.errors import l1_error, quadrature_weights
 from .checks import default_checks, verdict
 from .eos import EquationOfState
+from .fields import FieldSet
 from .errors import (NumericalError, ParameterError, TimestepCollapse, all_finite,
                      did_you_mean, format_indices)
 from .hydro import hydro_forces
@@ -59,6 +60,10 @@ class Derived:
     x: np.ndarray | None = None
     v: np.ndarray | None = None
     m: np.ndarray | None = None
+    #: the per-particle fields at this evaluation (:mod:`sphkit.fields`), by name
+    fields: dict | None = attrs.field(default=None, metadata={"mapping": True})
+    #: the evolved fields' rates, one column each (``Simulation.field_set.evolved``)
+    dw: np.ndarray | None = None
     #: a deferred part of ``phi`` (the compiled engine's near field), added on first read
     _phi_near: Callable | None = attrs.field(default=None, alias="phi_near", repr=False,
                                              eq=False, metadata={"transient": True})
@@ -84,11 +89,13 @@ class Derived:
         return self._phi
 
 
-def _check_finite(t, x, v, u, where):
-    """Raise :class:`NumericalError` naming the first non-finite field and its particles."""
-    if all_finite(x, v, u):
+def _check_finite(t, x, v, u, where, evolved=None):
+    """Raise :class:`NumericalError` naming the first non-finite field and its particles.
+    ``evolved``: the evolved per-particle fields, name -> array."""
+    evolved = evolved or {}
+    if all_finite(x, v, u, *evolved.values()):
         return
-    for name, arr in (("x", x), ("v", v), ("u", u)):
+    for name, arr in (("x", x), ("v", v), ("u", u), *evolved.items()):
         if all_finite(arr):
             continue
         bad = ~np.isfinite(arr)
@@ -213,6 +220,8 @@ class Simulation:
     _engine: object = attrs.field(default=None, init=False)
     _engine_note: dict | None = attrs.field(default=None, init=False)
     _sync: dict | None = attrs.field(default=None, init=False)
+    #: the per-particle fields declared by the particles and the components
+    field_set: FieldSet = attrs.field(factory=FieldSet, init=False)
 
     @sync_steps.validator
     def _check_sync(self, attribute, value):
@@ -251,6 +260,13 @@ class Simulation:
         if self.box is not None and len(self.box.lo) != self.particles.dim:
             raise ParameterError(f"box has {len(self.box.lo)} axes; the particles are "
                                  f"{self.particles.dim}D")
+        self.field_set = FieldSet.gather(self.particles, self.components())
+
+    def components(self) -> tuple:
+        """The components present (None left out): kernel, eos, viscosity,
+        gravity, smoothing, the body forces."""
+        return tuple(c for c in (self.kernel, self.eos, self.viscosity, self.gravity,
+                                 self.smoothing, *self.forces) if c is not None)
 
     # ------------------------------------------------------------------ state
     @property
@@ -259,10 +275,12 @@ class Simulation:
         return not self.eos.barotropic
 
     def get_state(self):
+        """``(x, v, u, w)``: the evolved state; ``w`` holds the evolved
+        per-particle fields as columns (``field_set.evolved``; (N, 0) if none)."""
         p = self.particles
-        return p.x, p.v, p.u
+        return p.x, p.v, p.u, self.field_set.pack(p)
 
-    def set_state(self, x, v, u):
+    def set_state(self, x, v, u, w):
         p = self.particles
         if self.box is not None and any(self.box.periodic):
             x = self.box.wrap(x)
@@ -271,18 +289,25 @@ class Simulation:
         object.__setattr__(p, "x", x)
         object.__setattr__(p, "v", v)
         object.__setattr__(p, "u", u)
+        if w.shape[1]:
+            self.field_set.unpack(p, w)
         if self.boundary is not None:
             object.__setattr__(p, "fixed", self.boundary.frozen(x))
         if self.last is not None:
             object.__setattr__(p, "rho", self.last.rho)
             if self.smoothing.adaptive:
                 object.__setattr__(p, "h", self.last.h)
+            self._keep_derived_fields()
         self._last_current = False
 
+    def _keep_derived_fields(self):
+        for name in self.field_set.derived:
+            self.particles.fields[name] = self.last.fields[name]
+
     def cached_derivatives(self):
-        """``(a, dudt)`` of the last evaluation if it belongs to the current state."""
+        """``(a, dudt, dw)`` of the last evaluation if it belongs to the current state."""
         if self._last_current and self.last is not None:
-            return self.last.a, self.last.dudt
+            return self.last.a, self.last.dudt, self.last.dw
         return None
 
     def keep_derivatives(self):
@@ -290,18 +315,21 @@ class Simulation:
         self._last_current = True
 
     # ------------------------------------------------------------------ physics
-    def derivatives(self, x, v, u, t):
-        """One right-hand-side evaluation: ``(a, dudt)`` at state ``(x, v, u)``.
+    def derivatives(self, x, v, u, w, t):
+        """One right-hand-side evaluation: ``(a, dudt, dw)`` at state ``(x, v, u, w)``.
 
         neighbours -> density -> eos -> hydro forces (+ viscosity) -> gravity
-        (only if the scene has it).
+        (only if the scene has it) -> the per-particle fields' hooks (only if
+        a component declares fields). ``w`` and ``dw`` are the evolved
+        fields and their rates, one column each (see :meth:`get_state`).
         """
         p = self.particles
         self.rhs_evals += 1
         # a diverging stage (RK substep, leapfrog predictor) must stop as a
         # NumericalError naming the particles, not as scipy's ValueError
         _check_finite(t, x, v, u, "in a right-hand-side evaluation at stage time t "
-                      "(try a smaller timestep)")
+                      "(try a smaller timestep)",
+                      {n: w[:, i] for i, n in enumerate(self.field_set.evolved)})
         eng = self._resolve_engine()
         grav = self.gravity
         # the compiled engine fuses the softening's grad-h term into its loops
@@ -356,11 +384,16 @@ class Simulation:
             a[fixed] = 0.0
             dudt[fixed] = 0.0
         self._h_failures += dens.failed.size
-        self.last = Derived(rho=rho, p=pr, cs=cs, h=h, vsig=vsig, a=a, dudt=dudt, u=u,
-                            phi=phi, omega=dens.omega, n_pairs=n_pairs,
-                            failed=dens.failed, x=x, v=v, m=p.m, phi_near=phi_near)
+        last = Derived(rho=rho, p=pr, cs=cs, h=h, vsig=vsig, a=a, dudt=dudt, u=u,
+                       phi=phi, omega=dens.omega, n_pairs=n_pairs,
+                       failed=dens.failed, x=x, v=v, m=p.m, phi_near=phi_near)
+        if self.field_set:
+            last.fields, last.dw = self.field_set.evaluate(last, p, w, fixed)
+        else:
+            last.dw = w          # (N, 0): no fields, nothing evaluated
+        self.last = last
         self._last_current = x is p.x and v is p.v and u is p.u
-        return a, dudt
+        return a, dudt, last.dw
 
     def _near_split(self, eng) -> bool:
         """Whether the engine sums gravity's softened near field this evaluation
@@ -448,7 +481,8 @@ class Simulation:
     def check_state(self):
         """Raise :class:`NumericalError` on non-finite x, v, u or u < 0."""
         p = self.particles
-        _check_finite(self.t, p.x, p.v, p.u, f"after step {self.steps}")
+        _check_finite(self.t, p.x, p.v, p.u, f"after step {self.steps}",
+                      {n: p.fields[n] for n in self.field_set.evolved})
         if self.evolves_u and (p.u < 0).any():
             idx = np.flatnonzero(p.u < 0)
             raise NumericalError(
@@ -468,11 +502,13 @@ class Simulation:
     # ------------------------------------------------------------------ diagnostics
     def refresh(self):
         """Evaluate the right-hand side at the current state (fills ``last``, rho)."""
-        x, v, u = self.get_state()
-        self.derivatives(x, v, u, self.t)
+        x, v, u, w = self.get_state()
+        self.derivatives(x, v, u, w, self.t)
         self.particles.rho = self.last.rho
         if self.smoothing.adaptive:
             self.particles.h = self.last.h
+        if self.field_set:
+            self._keep_derived_fields()
 
     def conserved(self) -> dict:
         """Total energy (kinetic + thermal + gravitational), momentum and angular momentum."""
@@ -749,6 +785,8 @@ class Simulation:
         out = {k: desc(getattr(self, k)) for k in ("kernel", "eos", "viscosity", "gravity",
                                                    "integrator", "timestep", "smoothing")}
         out["forces"] = [desc(f) for f in self.forces]
+        if self.field_set:
+            out["fields"] = self.field_set.describe()
         if self.boundary is not None:
             out["boundary"] = desc(self.boundary)
         self._near_split(self._resolve_engine())    # notes where gravity's near field goes

@@ -12,6 +12,7 @@ import attrs
 import numpy as np
 
 from .hydro import density_sum, pair_sum
+from .fields import FieldOwner
 from .errors import ParameterError
 from .neighbours import PairCache, Pairs, find_pairs
 
@@ -31,7 +32,7 @@ class DensityResult:
 
 
 @attrs.define(frozen=True)
-class SmoothingLength(abc.ABC):
+class SmoothingLength(FieldOwner, abc.ABC):
     """Abstract policy for density and smoothing length."""
 
     #: whether h changes during the run (the state's h is then updated)

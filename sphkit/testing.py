@@ -433,7 +433,7 @@ class ODESimulation(Simulation):
     rate: Callable | None = None
     decay: float = 0.7
 
-    def derivatives(self, x, v, u, t):
+    def derivatives(self, x, v, u, w, t):
         p = self.particles
         self.rhs_evals += 1
         a = -self.omega**2 * np.asarray(x, dtype=float)
@@ -443,9 +443,9 @@ class ODESimulation(Simulation):
             dudt = np.asarray(self.rate(t, u), dtype=float).copy()
         n = p.n
         self.last = Derived(rho=np.ones(n), p=np.zeros(n), cs=np.zeros(n), h=p.h,
-                            vsig=np.zeros(n), a=a, dudt=dudt, u=u)
+                            vsig=np.zeros(n), a=a, dudt=dudt, u=u, dw=-self.decay * w)
         self._last_current = x is p.x and v is p.v and u is p.u
-        return a, dudt
+        return a, dudt, self.last.dw
 
     def exact(self, t, x0, v0, u0):
         """Exact ``(x, v, u)`` at ``t`` from ``(x0, v0, u0)`` at 0 (default rate only)."""
@@ -468,15 +468,15 @@ def oscillator_simulation(integrator: Integrator, omega: float = 1.3, decay: flo
 
 
 def _oscillator_error(sim, t_end):
-    x0, v0, u0 = (a.copy() for a in sim.get_state())
-    ids = [a for a in sim.get_state()]
+    x0, v0, u0, _ = (a.copy() for a in sim.get_state())
+    ids = [a for a in sim.get_state()[:3]]
     saved = [a.copy() for a in ids]
     sim.run(t_end)
     for name, a, s in zip("xvu", ids, saved):
         assert np.array_equal(a, s), (
             f"{type(sim.integrator).__name__}: the initial {name} array was modified in place "
             "(integrators must hand new arrays to set_state)")
-    x, v, u = sim.get_state()
+    x, v, u, _ = sim.get_state()
     xe, ve, ue = sim.exact(sim.t, x0, v0, u0)
     return max(float(np.max(np.abs(x - xe))), float(np.max(np.abs(v - ve))),
                float(np.max(np.abs(u - ue))))

@@ -6,6 +6,7 @@ import abc
 import attrs
 import numpy as np
 
+from .fields import FieldOwner
 from .errors import ParameterError
 
 __all__ = ["Viscosity", "MonaghanViscosity"]
@@ -17,7 +18,7 @@ def _nonneg(instance, attribute, value):
 
 
 @attrs.define(frozen=True)
-class Viscosity(abc.ABC):
+class Viscosity(FieldOwner, abc.ABC):
     """Abstract artificial viscosity :math:`\\Pi_{ij}` on pair arrays."""
 
     @abc.abstractmethod

@@ -48,7 +48,7 @@ def evaluate(particles, engine, kernel=None, adaptive=True, viscosity=True, box=
                      viscosity=MonaghanViscosity() if viscosity else None, gravity=gravity,
                      smoothing=AdaptiveH(tol=1e-10) if adaptive else ConstantH(), box=box,
                      engine=engine)
-    a, du = sim.derivatives(sim.particles.x, sim.particles.v, sim.particles.u, 0.0)
+    a, du, _ = sim.derivatives(*sim.get_state(), 0.0)
     d = sim.last
     return sim, {"a": a.copy(), "dudt": du.copy(), "rho": d.rho.copy(), "h": d.h.copy(),
                  "vsig": d.vsig.copy(), "n_pairs": d.n_pairs}
@@ -333,24 +333,24 @@ def test_lists_are_reused_within_the_skin_and_rebuilt_beyond_it():
     sim, ref = evaluate(p, "compiled")
     eng = sim._engine
     r0 = eng.rebuilds
-    x0, v, u = sim.get_state()
+    x0, v, u, w = sim.get_state()
     h = sim.last.h
     spacing = (1.0 / 2000) ** (1 / 3)
     rng = np.random.default_rng(42)
     # a small move stays inside the skin: the lists are reused ...
     x1 = x0 + 1e-3 * spacing * rng.standard_normal(x0.shape)
     sim.particles.h = h
-    a1, _ = sim.derivatives(x1, v, u, 0.0)
+    a1, _, _ = sim.derivatives(x1, v, u, w, 0.0)
     assert eng.rebuilds == r0
     # ... and the result is still exact
     ref_sim = Simulation(particles=Particles(x=x1, v=v, m=p.m, u=u, h=h), kernel=CubicSpline(3),
                          eos=IdealGas(1.4), viscosity=MonaghanViscosity(),
                          smoothing=AdaptiveH(tol=1e-10), engine="numpy")
-    a_ref, _ = ref_sim.derivatives(x1, v, u, 0.0)
+    a_ref, _, _ = ref_sim.derivatives(x1, v, u, w, 0.0)
     assert np.max(np.abs(a1 - a_ref)) / np.max(np.abs(a_ref)) < RTOL
     # a move of half a spacing does not: the lists are rebuilt
     x2 = x0 + 0.5 * spacing * rng.standard_normal(x0.shape)
-    sim.derivatives(x2, v, u, 0.0)
+    sim.derivatives(x2, v, u, w, 0.0)
     assert eng.rebuilds > r0
 
 
@@ -371,13 +371,13 @@ def test_growing_h_keeps_one_search_per_step():
     sim, _ = evaluate(p, "compiled")
     eng = sim._engine
     assert eng.skin < 0.04
-    x, v, u = sim.get_state()
+    x, v, u, w = sim.get_state()
     per_step = []
     for k in range(5):
         x = x * 1.04
         sim.particles.h = sim.last.h
         r0 = eng.rebuilds
-        a, _ = sim.derivatives(x, v, u, 0.0)
+        a, _, _ = sim.derivatives(x, v, u, w, 0.0)
         per_step.append(eng.rebuilds - r0)
     print("searches per step", per_step)
     # the first expansion has no growth to go by: it searches again (and fits
@@ -386,7 +386,7 @@ def test_growing_h_keeps_one_search_per_step():
     ref_sim = Simulation(particles=Particles(x=x, v=v, m=p.m, u=u, h=sim.particles.h),
                          kernel=CubicSpline(3), eos=IdealGas(1.4), viscosity=MonaghanViscosity(),
                          smoothing=AdaptiveH(tol=1e-10), engine="numpy")
-    a_ref, _ = ref_sim.derivatives(x, v, u, 0.0)
+    a_ref, _, _ = ref_sim.derivatives(x, v, u, w, 0.0)
     assert np.max(np.abs(a - a_ref)) / np.max(np.abs(a_ref)) < RTOL
 
 
@@ -578,7 +578,7 @@ def test_gravity_gradh_with_a_kernel_narrower_than_the_softening():
         sim = Simulation(particles=p.copy(), kernel=NarrowWendlandC6(3), eos=IdealGas(1.4),
                          viscosity=MonaghanViscosity(), gravity=DirectGravity(engine="numpy"),
                          smoothing=AdaptiveH(eta=2.4, tol=1e-10), engine=engine)
-        a, du = sim.derivatives(sim.particles.x, sim.particles.v, sim.particles.u, 0.0)
+        a, du, _ = sim.derivatives(*sim.get_state(), 0.0)
         d = sim.last
         assert d.failed.size == 0
         out[engine] = {"a": a.copy(), "dudt": du.copy(), "rho": d.rho.copy(), "h": d.h.copy(),
@@ -704,7 +704,7 @@ def test_particles_without_neighbours_fail_on_both_paths(n):
     for engine in ("numpy", "compiled"):
         sim = Simulation(particles=p, kernel=CubicSpline(3), eos=IdealGas(), engine=engine,
                          smoothing=AdaptiveH())
-        a, _ = sim.derivatives(*sim.get_state(), 0.0)
+        a, _, _ = sim.derivatives(*sim.get_state(), 0.0)
         np.testing.assert_array_equal(sim.last.failed, np.arange(n))
         assert np.all(np.isfinite(sim.last.rho)) and np.all(np.isfinite(a))
 
@@ -759,7 +759,7 @@ def _gravity_rhs(p, gravity, near, threads=None):
                      near_field_in_engine=near)
     set_threads(threads)
     try:
-        a, _ = sim.derivatives(sim.particles.x, sim.particles.v, sim.particles.u, 0.0)
+        a, _, _ = sim.derivatives(*sim.get_state(), 0.0)
     finally:
         set_threads(None)
     return sim, a.copy(), sim.last.phi.copy()
@@ -778,10 +778,10 @@ def test_near_field_potential_is_computed_when_read_and_never_from_a_later_state
     sim, _, phi = _gravity_rhs(p, DirectGravity(engine="compiled"), True)
     _, _, phi_ref = _gravity_rhs(p, DirectGravity(engine="compiled"), False)
     assert np.max(np.abs(phi - phi_ref)) <= 1e-12 * np.max(np.abs(phi_ref))
-    x, v, u = sim.particles.x, sim.particles.v, sim.particles.u
-    sim.derivatives(x, v, u, 0.0)
+    x, v, u, w = sim.get_state()
+    sim.derivatives(x, v, u, w, 0.0)
     stale = sim.last
-    sim.derivatives(x + 1e-3, v, u, 0.0)          # a later evaluation replaces the state
+    sim.derivatives(x + 1e-3, v, u, w, 0.0)          # a later evaluation replaces the state
     with pytest.raises(RuntimeError, match="replaced its state"):
         stale.phi
     kept = sim.last
@@ -913,7 +913,7 @@ def test_lists_hold_h_raised_to_h_min():
         sim = Simulation(particles=p.copy(), kernel=CubicSpline(3), eos=IdealGas(1.4),
                          viscosity=MonaghanViscosity(), smoothing=AdaptiveH(h_min=hh, h_max=hh),
                          engine=engine)
-        a, du = sim.derivatives(sim.particles.x, sim.particles.v, sim.particles.u, 0.0)
+        a, du, _ = sim.derivatives(*sim.get_state(), 0.0)
         d = sim.last
         out[engine] = {"a": a.copy(), "dudt": du.copy(), "rho": d.rho.copy(), "h": d.h.copy(),
                        "vsig": d.vsig.copy(), "n_pairs": d.n_pairs}
@@ -925,7 +925,7 @@ def test_lists_hold_h_raised_to_h_min():
         sim = Simulation(particles=p.copy(), kernel=CubicSpline(3), eos=IdealGas(1.4),
                          smoothing=AdaptiveH(h_min=hh, h_max=hh), gravity=g,
                          engine="compiled", near_field_in_engine=near)
-        a, _ = sim.derivatives(sim.particles.x, sim.particles.v, sim.particles.u, 0.0)
+        a, _, _ = sim.derivatives(*sim.get_state(), 0.0)
         res.append((a.copy(), sim.last.phi.copy()))
     (a0, p0), (a1, p1) = res
     assert np.max(np.abs(a1 - a0)) / np.max(np.abs(a0)) < RTOL

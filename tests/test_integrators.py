@@ -30,9 +30,9 @@ def _fixed_step(cls):
 
 
 def _error_at_t_end(sim):
-    x0, v0, u0 = (a.copy() for a in sim.get_state())
+    x0, v0, u0, _ = (a.copy() for a in sim.get_state())
     sim.run(T_END)
-    x, v, u = sim.get_state()
+    x, v, u, _ = sim.get_state()
     xe, ve, ue = sim.exact(T_END, x0, v0, u0)
     return max(np.abs(x - xe).max(), np.abs(v - ve).max(), np.abs(u - ue).max())
 
@@ -119,7 +119,7 @@ def _stiff_run(method, lam=1000.0):
     sim = oscillator_simulation(SolveIVP(method=method, rtol=1e-6, atol=1e-9), omega=1.0,
                                 rate=_stiff_rate(lam), u0=u0)
     report = sim.run(T_END)
-    _, _, u = sim.get_state()
+    _, _, u, _ = sim.get_state()
     exact = np.array([_stiff_exact(T_END, a, lam) for a in u0])
     return report.rhs_evals, float(np.abs(u - exact).max())
 
@@ -177,13 +177,13 @@ def test_in_place_update_is_caught():
         def advance(self, sim, t0, t1):
             t = t0
             while t1 - t > 1e-12:
-                x, v, u = sim.get_state()
-                a, du = sim.derivatives(x, v, u, t)
+                x, v, u, w = sim.get_state()
+                a, du, dw = sim.derivatives(x, v, u, w, t)
                 dt = min(self.dt, t1 - t)
                 x += dt * v
                 v += dt * a
                 u += dt * du
-                sim.set_state(x, v, u)
+                sim.set_state(x, v, u, w)
                 t += dt
                 sim.end_step(t, dt, sim.propose_dt())
 

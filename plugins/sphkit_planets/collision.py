@@ -34,6 +34,7 @@ import attrs
 import numpy as np
 
 from sphkit.errors import ParameterError
+from sphkit.fields import Field
 
 __all__ = ["Approach", "approach_orbit", "escape_speed", "time_to_contact",
            "place_bodies"]
@@ -165,11 +166,16 @@ def _apoapsis(mu, energy, ell):
     return float(a * (1 + e))
 
 
+#: which body a particle started in: a per-particle field of the collision
+BODY = Field("body", "constant", dtype=np.int8,
+             doc="the body the particle started in (0: planet 1, 1: planet 2)")
+
+
 def place_bodies(parts1, parts2, approach: Approach):
     """Put two planets (Particles centred on their own centre of mass, at rest
     apart from their spin) on the orbit: a new Particles of both, ids 0..N1-1
-    for body 1 and N1.. for body 2. Returns ``(particles, body)`` with
-    ``body`` 0 or 1 per particle."""
+    for body 1 and N1.. for body 2, carrying the field :data:`BODY`. Returns
+    ``(particles, body)`` with ``body`` 0 or 1 per particle."""
     from sphkit import Particles
 
     out = []
@@ -181,4 +187,5 @@ def place_bodies(parts1, parts2, approach: Approach):
     v = np.concatenate([o[1] for o in out])
     cat = lambda name: np.concatenate([getattr(o[2], name) for o in out])  # noqa: E731
     body = np.concatenate([np.zeros(parts1.n, dtype=np.int8), np.ones(parts2.n, dtype=np.int8)])
-    return Particles(x=x, v=v, m=cat("m"), u=cat("u"), h=cat("h"), rho=cat("rho")), body
+    return Particles(x=x, v=v, m=cat("m"), u=cat("u"), h=cat("h"), rho=cat("rho"),
+                     fields={BODY: body}), body

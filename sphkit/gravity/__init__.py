@@ -58,6 +58,7 @@ import abc
 import attrs
 import numpy as np
 
+from ..fields import FieldOwner
 from ..errors import ParameterError, did_you_mean
 from .softening import softened_force, softened_potential, softening_gradh
 
@@ -80,7 +81,7 @@ def _positive_int(instance, attribute, value):
 
 
 @attrs.define
-class Gravity(abc.ABC):
+class Gravity(FieldOwner, abc.ABC):
     """Abstract gravity solver.
 
     Contract: :meth:`accelerations` takes positions ``x`` (N, 3), masses ``m``

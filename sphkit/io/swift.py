@@ -443,7 +443,7 @@ def _box_and_shift(x: np.ndarray, dim: int, box_size, origin, periodic: bool,
 def write_swift_ics(path, x, v, m, h, u, *, ids=None, rho=None, material_ids=None,
                     units: dict, box_size=None, periodic=False, time=0.0, dim=3,
                     extra_header=None, h_convention="sphkit", kernel="cubic",
-                    origin=None, box_margin=0.5) -> Path:
+                    origin=None, box_margin=0.5, fields=None) -> Path:
     r"""Write gas particles as a SWIFT initial-conditions file (HDF5).
 
     Parameters
@@ -509,6 +509,12 @@ def write_swift_ics(path, x, v, m, h, u, *, ids=None, rho=None, material_ids=Non
         Room around the particles in the default box, as a fraction of their
         extent on each side (>= 0). A particle that leaves a non-periodic
         SWIFT box is removed from the run.
+    fields : dict, optional
+        Per-particle fields, ``{Field: (N,) values}`` (:mod:`sphkit.fields`),
+        each stored under :attr:`Field.dataset <sphkit.fields.Field.dataset>`
+        in its own dtype (``MaterialIDs`` for the material id, as int32;
+        ``sphkit_<name>`` otherwise, which SWIFT ignores and
+        :func:`read_swift_fields` reads back).
 
     Returns
     -------
@@ -636,6 +642,20 @@ def write_swift_ics(path, x, v, m, h, u, *, ids=None, rho=None, material_ids=Non
                                      "strings or arrays of them")
             header_extra[key] = value
 
+    extra_data, descr = {}, {}
+    for spec, values in (fields or {}).items():
+        arr = spec.values(values, n)
+        if spec.dataset == "MaterialIDs":
+            if mat is not None:
+                raise ParameterError("material ids given twice: material_ids and the "
+                                     f"field {spec.name!r}; give one")
+            mat = _int_array("material_ids", arr, n, 0, 2**31 - 1).astype(np.int32)
+            continue
+        if spec.dataset in _FIELDS or spec.dataset in extra_data:
+            raise ParameterError(f"field {spec.name!r}: dataset {spec.dataset!r} is taken")
+        extra_data[spec.dataset] = arr
+        descr[spec.dataset] = f"sphkit field {spec.name!r} ({spec.kind}): {spec.doc}"
+
     h5py = _import_h5py()
     counts = np.zeros(N_TYPES, dtype=np.int64)
     counts[0] = n
@@ -685,18 +705,21 @@ def write_swift_ics(path, x, v, m, h, u, *, ids=None, rho=None, material_ids=Non
                     data["Density"] = rhos
                 if mat is not None:
                     data["MaterialIDs"] = mat
+                data.update(extra_data)
                 for name, arr in data.items():
                     ds = part.create_dataset(name, data=arr)
-                    _write_field_attrs(ds, name, unit)
+                    _write_field_attrs(ds, name, unit, descr.get(name))
     except OSError as exc:
         raise OutputError(f"{target}: cannot write SWIFT initial conditions "
                           f"({_reason(exc)})") from None
     return target
 
 
-def _write_field_attrs(ds, name: str, unit: dict[str, float]) -> None:
-    """The attributes SWIFT gives every snapshot dataset (``io_write_array``)."""
-    exps, a_exp, text = _FIELDS[name]
+def _write_field_attrs(ds, name: str, unit: dict[str, float], text=None) -> None:
+    """The attributes SWIFT gives every snapshot dataset (``io_write_array``);
+    ``text``: the description of a dataset not in :data:`_FIELDS`
+    (a per-particle field, stored in its own units: exponents 0)."""
+    exps, a_exp, text = _FIELDS.get(name, ((0, 0, 0, 0, 0), 0.0, text))
     for label, e in zip(("U_M", "U_L", "U_t", "U_I", "U_T"), exps):
         ds.attrs.create(f"{label} exponent", np.array([e], dtype=np.float32))
     ds.attrs.create("h-scale exponent", np.array([0.0], dtype=np.float32))
@@ -1266,6 +1289,32 @@ def _read_swiftsimio(swiftsimio, path: Path, meta) -> dict[str, np.ndarray]:
     if n_meta != out["m"].shape[0]:
         raise OutputError(f"{path}: swiftsimio gives {n_meta} gas particles in the header "
                           f"but {out['m'].shape[0]} masses")
+    return out
+
+
+def read_swift_fields(path, specs) -> dict[str, np.ndarray]:
+    """The per-particle fields ``specs`` (:class:`sphkit.fields.Field`) stored in
+    a SWIFT file, in the file's particle order, each in its own dtype; fields
+    whose dataset (:attr:`Field.dataset <sphkit.fields.Field.dataset>`) the file
+    lacks are left out. ``ParticleIDs`` comes as ``"ids"`` for matching."""
+    h5py = _import_h5py()
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if "PartType0" not in f or "ParticleIDs" not in f["PartType0"]:
+                raise OutputError(f"{path}: no PartType0/ParticleIDs to match fields by")
+            g = f["PartType0"]
+            n = g["ParticleIDs"].shape[0]
+            out = {"ids": np.asarray(g["ParticleIDs"][()]).astype(np.int64)}
+            for spec in specs:
+                if spec.dataset in g:
+                    a = np.asarray(g[spec.dataset][()])
+                    if a.shape != (n,):
+                        raise OutputError(f"{path}: PartType0/{spec.dataset} has shape "
+                                          f"{a.shape}; expected ({n},) for field {spec.name!r}")
+                    out[spec.name] = spec.values(a, n)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot read ({_reason(exc)})") from None
     return out
 
 

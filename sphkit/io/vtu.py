@@ -83,7 +83,8 @@ def particle_fields(particles, extra: dict[str, np.ndarray] | None = None) -> di
     dict
         ``density`` (rho), ``internal_energy`` (u), ``velocity`` (N, 3),
         ``mass``, ``smoothing_length``, ``id`` (int64), ``fixed`` (uint8),
-        then the ``extra`` arrays in their given order.
+        the particles' per-particle fields (:mod:`sphkit.fields`) under their
+        names, then the ``extra`` arrays in their given order.
 
     Raises
     ------
@@ -101,6 +102,9 @@ def particle_fields(particles, extra: dict[str, np.ndarray] | None = None) -> di
         "id": np.array(particles.ids, dtype=np.int64),
         "fixed": np.array(particles.fixed, dtype=np.uint8),
     }
+    # the per-particle fields (sphkit.fields), each under its own name and dtype
+    for name, value in particles.fields.items():
+        fields[name] = _extra_field(name, value, n, dim)
     for name, value in (extra or {}).items():
         fields[name] = _extra_field(name, value, n, dim)
     return fields
