@@ -52,6 +52,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .fields import Field
+from .runstate import RunState
 
 __all__ = ["Checkpoint", "capture", "write", "save", "load", "FORMAT"]
 
@@ -70,14 +71,11 @@ def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool =
     (the leapfrog's forces) or the timestep policy reads it.
     """
     p = sim.particles
-    eng = sim._engine
     meta = {
         "format": FORMAT, "t": sim.t, "t_start": report.t_start, "t_end": sim.t_end,
         "done": done, "n": p.n, "dim": p.dim, "name": sim.name, "mid": bool(mid),
-        "steps": sim.steps - steps0, "rhs_evals": sim.rhs_evals - evals0,
-        "binding": dict(sim._binding), "dt_range": list(sim._dt_range),
-        "h_failures": sim._h_failures, "fixed_over": sim._fixed_over,
-        "engine_rebuilds": None if eng is None else eng.rebuilds,
+        "state": sim.state.since(steps0, evals0),
+        "engine_rebuilds": sim.engine_rebuilds,
         "report": {k: copy.deepcopy(getattr(report, k))
                    for k in ("conserved", "errors", "energy_drift", "momentum_drift",
                              "angular_momentum_drift")},
@@ -89,7 +87,7 @@ def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool =
     arrays["h"] = np.array(h_pre)
     arrays["fixed"] = np.array(p.fixed)
     if mid and sim.last is not None:
-        meta["last_current"] = bool(sim._last_current)
+        meta["last_current"] = sim.last_is_current
         meta["n_pairs"] = int(sim.last.n_pairs)
         for f in attrs.fields(type(sim.last)):
             if f.metadata.get("transient"):
@@ -134,6 +132,11 @@ class Checkpoint:
     @property
     def t_start(self) -> float:
         return float(self.meta["t_start"])
+
+    @property
+    def steps(self) -> int:
+        """Steps the run had taken when it wrote the checkpoint."""
+        return int(self.meta["state"]["steps"])
 
     @property
     def done(self) -> int:
@@ -184,7 +187,7 @@ class Checkpoint:
 
     def restore_last(self, sim) -> None:
         """A mid-interval checkpoint: the last evaluation back, as it was saved."""
-        from .simulation import Derived
+        from .evaluation import Derived
 
         fields, mappings = {}, {}
         for k, v in self.arrays.items():
@@ -199,20 +202,12 @@ class Checkpoint:
             return
         fields.update(mappings)
         sim.last = Derived(m=sim.particles.m, n_pairs=int(self.meta["n_pairs"]), **fields)
-        sim._last_current = bool(self.meta["last_current"])
+        sim.last_is_current = self.meta["last_current"]
 
     def restore_counters(self, sim) -> None:
         """After the resumed run's first evaluation: the counters as they were saved."""
-        m = self.meta
-        sim.steps = int(m["steps"])
-        sim.rhs_evals = int(m["rhs_evals"])
-        sim._binding = dict(m["binding"])
-        lo, hi = m["dt_range"]
-        sim._dt_range = [np.inf if lo is None else lo, 0.0 if hi is None else hi]
-        sim._h_failures = int(m["h_failures"])
-        sim._fixed_over = float(m["fixed_over"])
-        if sim._engine is not None and m["engine_rebuilds"] is not None:
-            sim._engine.rebuilds = int(m["engine_rebuilds"])
+        sim.state = RunState.from_dict(self.meta["state"])
+        sim.engine_rebuilds = self.meta["engine_rebuilds"]
 
 
 def load(path) -> Checkpoint:

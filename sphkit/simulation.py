@@ -1,24 +1,26 @@
 """The Simulation: particles and components composed, one right-hand side, a run loop."""
 from __future__ import annotations
 
-import time
 from typing import Callable
 
 import attrs
 import numpy as np
 
 from .analysis.errors import l1_error, quadrature_weights
-from .checks import default_checks, verdict
+from .checks import default_checks
 from .eos import EquationOfState
+from .evaluation import Derived
 from .fields import FieldSet
 from .errors import (NumericalError, ParameterError, TimestepCollapse, all_finite,
                      did_you_mean, format_indices)
 from .hydro import hydro_forces
+from . import loop
 from .integrators import Integrator, Leapfrog
 from .kernels import Kernel
 from .neighbours import Box
 from .particles import Particles
 from .report import RunReport
+from .runstate import RunState
 from .smoothing import ConstantH, SmoothingLength
 from .timestep import TimestepPolicy
 from .viscosity import Viscosity
@@ -38,55 +40,6 @@ def _default_gradh(gravity) -> bool:
     """Whether the solver keeps Gravity's own softening grad-h term (the engine fuses it)."""
     from .gravity import Gravity
     return type(gravity).gradh_correction is Gravity.gradh_correction
-
-
-@attrs.define
-class Derived:
-    """Quantities of one right-hand-side evaluation (read-only for observers)."""
-
-    rho: np.ndarray
-    p: np.ndarray
-    cs: np.ndarray
-    h: np.ndarray
-    _vsig: np.ndarray = attrs.field(alias="vsig")
-    a: np.ndarray
-    dudt: np.ndarray
-    u: np.ndarray
-    _phi: np.ndarray | None = attrs.field(default=None, alias="phi")
-    omega: np.ndarray | None = None
-    n_pairs: int = 0
-    failed: np.ndarray | None = None
-    #: the state and masses the evaluation was made at (references, not copies)
-    x: np.ndarray | None = None
-    v: np.ndarray | None = None
-    m: np.ndarray | None = None
-    #: the per-particle fields at this evaluation (:mod:`sphkit.fields`), by name
-    fields: dict | None = attrs.field(default=None, metadata={"mapping": True})
-    #: the evolved fields' rates, one column each (``Simulation.field_set.evolved``)
-    dw: np.ndarray | None = None
-    #: a deferred part of ``phi`` (the compiled engine's near field), added on first read
-    _phi_near: Callable | None = attrs.field(default=None, alias="phi_near", repr=False,
-                                             eq=False, metadata={"transient": True})
-
-    @property
-    def vsig(self) -> np.ndarray:
-        """Signal speed per particle. The numpy path gives it as a function,
-        called here on the first read (the CFL constraint reads one
-        evaluation's of several in a multi-stage step)."""
-        if callable(self._vsig):
-            self._vsig = self._vsig()
-        return self._vsig
-
-    @property
-    def phi(self) -> np.ndarray | None:
-        """Gravitational potential per unit mass (None without gravity). With
-        gravity's near field summed by the compiled engine, its part of the
-        potential, which only the diagnostics read, is computed here on first
-        read rather than at every evaluation."""
-        if self._phi_near is not None:
-            self._phi = self._phi + self._phi_near()
-            self._phi_near = None
-        return self._phi
 
 
 def _check_finite(t, x, v, u, where, evolved=None):
@@ -207,19 +160,16 @@ class Simulation:
     t: float = 0.0
 
     # run-time state, not parameters
-    steps: int = attrs.field(default=0, init=False)
-    rhs_evals: int = attrs.field(default=0, init=False)
+    #: the counters a checkpoint saves (steps, evaluations, timestep bindings ...)
+    state: RunState = attrs.field(factory=RunState, init=False)
     t_end: float = attrs.field(default=0.0, init=False)
     last: Derived | None = attrs.field(default=None, init=False)
     _last_current: bool = attrs.field(default=False, init=False)
-    _binding: dict = attrs.field(factory=dict, init=False)
-    _dt_range: list = attrs.field(factory=lambda: [np.inf, 0.0], init=False)
     _observers: tuple = attrs.field(default=(), init=False)
-    _h_failures: int = attrs.field(default=0, init=False)
-    _fixed_over: float = attrs.field(default=0.0, init=False)
     _engine: object = attrs.field(default=None, init=False)
     _engine_note: dict | None = attrs.field(default=None, init=False)
-    _sync: dict | None = attrs.field(default=None, init=False)
+    #: the run loop's sync points while a run is on (:class:`sphkit.loop.SyncPoints`)
+    _sync: object = attrs.field(default=None, init=False)
     #: the per-particle fields declared by the particles and the components
     field_set: FieldSet = attrs.field(factory=FieldSet, init=False)
 
@@ -269,6 +219,43 @@ class Simulation:
                                  self.smoothing, *self.forces) if c is not None)
 
     # ------------------------------------------------------------------ state
+    @property
+    def steps(self) -> int:
+        """Steps taken since the simulation was built (:attr:`state`)."""
+        return self.state.steps
+
+    @steps.setter
+    def steps(self, value):
+        self.state.steps = value
+
+    @property
+    def rhs_evals(self) -> int:
+        """Right-hand sides evaluated since the simulation was built."""
+        return self.state.rhs_evals
+
+    @rhs_evals.setter
+    def rhs_evals(self, value):
+        self.state.rhs_evals = value
+
+    @property
+    def last_is_current(self) -> bool:
+        """Whether :attr:`last` was evaluated at the current state (a leapfrog
+        then reuses its forces)."""
+        return self._last_current
+
+    @last_is_current.setter
+    def last_is_current(self, value):
+        self._last_current = bool(value)
+
+    @property
+    def engine_rebuilds(self) -> int | None:
+        """Neighbour-list builds of the compiled engine (None on the numpy path)."""
+        return None if self._engine is None else self._engine.rebuilds
+
+    @engine_rebuilds.setter
+    def engine_rebuilds(self, value):
+        if self._engine is not None and value is not None:
+            self._engine.rebuilds = int(value)
     @property
     def evolves_u(self) -> bool:
         """False for barotropic equations of state."""
@@ -383,7 +370,7 @@ class Simulation:
         if fixed.any():
             a[fixed] = 0.0
             dudt[fixed] = 0.0
-        self._h_failures += dens.failed.size
+        self.state.h_failures += dens.failed.size
         last = Derived(rho=rho, p=pr, cs=cs, h=h, vsig=vsig, a=a, dudt=dudt, u=u,
                        phi=phi, omega=dens.omega, n_pairs=n_pairs,
                        failed=dens.failed, x=x, v=v, m=p.m, phi_near=phi_near)
@@ -463,18 +450,14 @@ class Simulation:
             # a fixed step is not limited by the policy; record how far it exceeds it
             advice = self._propose().dt
             if advice > 0:
-                self._fixed_over = max(self._fixed_over, dt / advice)
+                self.state.fixed_over = max(self.state.fixed_over, dt / advice)
         self.t = t
-        self.steps += steps
-        self._binding[info.constraint] = self._binding.get(info.constraint, 0) + steps
-        # the range of the steps asked for: a step cut short to land on an
-        # output time says nothing about stability
-        self._dt_range[0] = min(self._dt_range[0], info.dt)
-        self._dt_range[1] = max(self._dt_range[1], info.dt)
+        # the range of the steps asked for (info.dt): a step cut short to land
+        # on an output time says nothing about stability
+        self.state.record_step(info.dt, info.constraint, steps)
         self.check_state()
-        if self._sync is not None and steps == 1 and \
-                (self.steps - self._sync["steps0"]) % self.sync_steps == 0:
-            self._sync_point()
+        if self._sync is not None and steps == 1 and self._sync.due(self.steps):
+            self._sync.reached(self)
         for ob in self._observers:
             ob.on_step(self, dt, info.constraint)
 
@@ -491,9 +474,9 @@ class Simulation:
                 + self._u_hint(), t=self.t, field="u", indices=idx)
 
     def _u_hint(self) -> str:
-        if self._fixed_over > 0:
+        if self.state.fixed_over > 0:
             return ("(the fixed dt is up to %.1fx the timestep policy's step: take a smaller one or an "
-                    "adaptive step)" % self._fixed_over)
+                    "adaptive step)" % self.state.fixed_over)
         from .timestep import EnergyCriterion
         if not any(isinstance(c, EnergyCriterion) for c in self.timestep.constraints):
             return "(add the EnergyCriterion timestep constraint or lower the Courant number)"
@@ -555,7 +538,7 @@ class Simulation:
     def run(self, t_end: float, output_times=None, observers=(), checkpoint=None,
             resume=None, checkpoint_every: int | None = None,
             checkpoint_minutes: float | None = None) -> RunReport:
-        """Run to ``t_end``; call observers at each output time.
+        """Run to ``t_end``; call observers at each output time (:func:`sphkit.loop.run`).
 
         Parameters
         ----------
@@ -586,121 +569,17 @@ class Simulation:
         RunReport
             Also attached as ``error.report`` to a :class:`SphkitError` that
             stops the run; observers' ``finish`` is called either way.
+
+        Raises
+        ------
+        ParameterError
+            Before any work: a ``t_end`` or output time that is not a finite
+            number in range, a ``checkpoint_every`` that is not an integer >= 1.
         """
-        for name, val in (("checkpoint_every", checkpoint_every),
-                          ("checkpoint_minutes", checkpoint_minutes)):
-            if val is not None and not (np.isfinite(val) and val > 0):
-                raise ParameterError(f"{name} = {val!r}; expected a number > 0 (or None)")
-            if val is not None and checkpoint is None:
-                raise ParameterError(f"{name} = {val!r} needs a checkpoint path")
-        t_first = resume.t_start if resume is not None else self.t
-        if not np.isfinite(t_end) or t_end <= t_first:
-            raise ParameterError(f"t_end = {t_end!r}; expected a finite time > t = {t_first!r}")
-        times = sorted({float(t) for t in (output_times or ()) if t_first < t < t_end}
-                       | {float(t_end)})
-        if output_times is not None:
-            bad = [t for t in output_times if not (t_first <= t <= t_end)]
-            if bad:
-                raise ParameterError(f"output times {bad} lie outside [{t_first}, {t_end}]")
-        self.t_end = float(t_end)
-        self._observers = tuple(observers)
-        report = RunReport(scenario=self.name, n_particles=self.particles.n,
-                           n_fixed=int(self.particles.fixed.sum()),
-                           dim=self.particles.dim, t_start=self.t,
-                           components=self.describe())
-        wall0 = time.perf_counter()
-        steps0, evals0 = self.steps, self.rhs_evals
-        done = 0   # output times finished (t_start counts as the first)
-        self._sync = {"steps0": steps0, "path": checkpoint, "every": checkpoint_every,
-                      "minutes": checkpoint_minutes, "report": report, "evals0": evals0,
-                      "done": 0, "last_step": steps0, "last_wall": wall0, "held": None}
-        try:
-            t_out0 = time.perf_counter()
-            if resume is not None:
-                done = resume.restore(self, report)
-                steps0, evals0 = 0, 0
-                self._sync.update(steps0=0, evals0=0, done=done)
-                self._reset_engine()
-                if resume.mid:
-                    resume.restore_last(self)
-                else:
-                    self.refresh()
-                resume.restore_counters(self)
-                self._sync["last_step"] = self.steps
-                c0 = report.conserved[0]
-                for ob in self._observers:
-                    ob.start(self)
-            else:
-                self._reset_engine()
-                h_pre = self.particles.h.copy()
-                self.refresh()
-                c0 = self.conserved()
-                self._record(report, c0)
-                for chk in self.checks:
-                    chk.start(self)
-                    chk.observe(self)
-                for ob in self._observers:
-                    ob.start(self)
-                for ob in self._observers:
-                    ob.observe(self)
-                done = 1
-                self._sync["done"] = done
-                if checkpoint is not None:
-                    self._checkpoint(checkpoint, report, done, h_pre, steps0, evals0)
-            report.output_time += time.perf_counter() - t_out0
-            for t_out in times[done - 1:]:
-                self.integrator.advance(self, self.t, t_out)
-                t_out0 = time.perf_counter()
-                self.t = t_out
-                self._reset_engine()
-                h_pre = self.particles.h.copy()
-                self.refresh()
-                self._record(report, c0)
-                for chk in self.checks:
-                    chk.observe(self)
-                for ob in self._observers:
-                    ob.observe(self)
-                done += 1
-                self._sync["done"] = done
-                if checkpoint is not None:
-                    self._checkpoint(checkpoint, report, done, h_pre, steps0, evals0)
-                report.output_time += time.perf_counter() - t_out0
-        except BaseException as exc:
-            held, self._sync = self._sync["held"], None
-            if isinstance(exc, KeyboardInterrupt) and held is not None:
-                from .checkpoint import write
-                write(checkpoint, *held)       # Ctrl-C: the last sync point survives
-            report.status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
-            report.error = f"{type(exc).__name__}: {exc}"
-            self._finish(report, wall0, steps0, evals0)
-            try:
-                exc.report = report
-            except AttributeError:  # pragma: no cover - exotic exception types
-                pass
-            raise
-        self._sync = None
-        self._finish(report, wall0, steps0, evals0, judge=True)
-        return report
+        return loop.run(self, t_end, output_times, observers, checkpoint, resume,
+                        checkpoint_every, checkpoint_minutes)
 
-    def _sync_point(self):
-        """Every ``sync_steps`` steps: fresh neighbour lists; with a checkpoint path,
-        hold this state (written on Ctrl-C) and write it when one is due."""
-        self._reset_engine()
-        sy = self._sync
-        if sy["path"] is None:
-            return
-        from .checkpoint import capture, write
-        sy["held"] = capture(self, sy["report"], sy["done"], self.particles.h, sy["steps0"],
-                             sy["evals0"], mid=True)
-        now = time.perf_counter()
-        due = (sy["every"] is not None and self.steps - sy["last_step"] >= sy["every"]) or \
-            (sy["minutes"] is not None and now - sy["last_wall"] >= 60.0 * sy["minutes"])
-        if due:
-            write(sy["path"], *sy["held"])
-            sy["held"] = None
-            sy["last_step"], sy["last_wall"] = self.steps, now
-
-    def _reset_engine(self):
+    def reset_engine(self):
         """Fresh neighbour lists at every output time, so that a run resumed from
         a checkpoint sums in the same order as the run that wrote it."""
         if self._engine is not None:
@@ -709,11 +588,6 @@ class Simulation:
                 _ = self.last.phi
             self._engine.reset()
 
-    def _checkpoint(self, path, report, done, h_pre, steps0, evals0):
-        from .checkpoint import save
-        save(path, self, report, done, h_pre, steps0, evals0)
-        self._sync.update(held=None, last_step=self.steps, last_wall=time.perf_counter())
-
     def fixed_step_factor(self) -> float | None:
         """A fixed step over the policy's step at the last evaluation (None if adaptive)."""
         dt = getattr(self.integrator, "dt", None)
@@ -721,56 +595,6 @@ class Simulation:
             return None
         advice = self._propose().dt
         return float(dt / advice) if advice > 0 else None
-
-    def _record(self, report, c0):
-        c = self.conserved()
-        report.conserved.append(c)
-        p = self.particles
-        work = None if self.boundary is None else self.boundary.work(c["t"] - c0["t"])
-        if (work is None and p.fixed.any() and np.any(p.v[p.fixed] != 0)
-                or self.eos.barotropic):
-            # moving boundary particles do work on the fluid, and a barotropic
-            # equation of state keeps no internal energy: the total is not closed
-            report.energy_drift = float("nan")
-        else:
-            scale_e = max(abs(c0["E_tot"]), c0["E_kin"] + c0["E_th"] + abs(c0["E_pot"]), 1e-300)
-            report.energy_drift = max(report.energy_drift,
-                                      abs(c["E_tot"] - c0["E_tot"] - (work or 0.0)) / scale_e)
-        if self.particles.fixed.any():
-            # fixed particles are walls: their forces on the fluid are external
-            report.momentum_drift = float("nan")
-        else:
-            scale_p = max([r["momentum_scale"] for r in report.conserved] + [1e-300])
-            dp = np.linalg.norm(np.subtract(c["momentum"], c0["momentum"]))
-            report.momentum_drift = max(report.momentum_drift, float(dp / scale_p))
-        if "angular_momentum" in c and not self.particles.fixed.any():
-            scale_l = max([r["angular_momentum_scale"] for r in report.conserved] + [1e-300])
-            dl = np.linalg.norm(np.subtract(c["angular_momentum"], c0["angular_momentum"]))
-            prev, now = report.angular_momentum_drift, float(dl / scale_l)
-            report.angular_momentum_drift = now if prev != prev else max(prev, now)
-        err = self.errors_now()
-        if err is not None:
-            report.errors.append(err)
-
-    def _finish(self, report, wall0, steps0, evals0, judge=False):
-        report.wall_time = time.perf_counter() - wall0
-        report.steps = self.steps - steps0
-        report.rhs_evals = self.rhs_evals - evals0
-        report.t_end = self.t
-        report.binding = dict(self._binding)
-        report.dt_min, report.dt_max = self._dt_range
-        if self.smoothing.adaptive:
-            report.counters["h_failures"] = self._h_failures
-        if self._fixed_over > 0:
-            report.counters["fixed_dt/policy_dt"] = round(self._fixed_over, 3)
-        if self._engine is not None:
-            report.counters["neighbour_list_builds"] = self._engine.rebuilds
-        if judge:
-            results = [chk.evaluate(self, report) for chk in self.checks]
-            report.checks = [r.to_dict() for r in results]
-            report.status = verdict(results)
-        for ob in self._observers:
-            ob.finish(self, report)
 
     def describe(self) -> dict:
         """The components and their parameters, for reports and run files."""

@@ -45,11 +45,12 @@ from .eos import EquationOfState, IdealGas
 from .errors import NumericalError
 from .integrators import Integrator
 from .kernels import CubicSpline, Kernel
+from .observers import Observer
 from .particles import Particles
 from .simulation import Derived, Simulation
 
 __all__ = ["check_kernel", "check_eos", "check_integrator", "ODESimulation",
-           "oscillator_simulation", "GRADIENT_TOL"]
+           "oscillator_simulation", "Interrupt", "GRADIENT_TOL"]
 
 #: finite-difference agreement of analytic kernel derivatives, relative to
 #: their largest magnitude (Phantom's test_kernel)
@@ -549,3 +550,27 @@ def check_integrator(integrator, dts=(0.05, 0.025, 0.0125), order_tol: float = 0
     assert e <= tol, (f"{lab}: error {e:.3e} at t = {t_end} on the oscillator; "
                       f"expected <= {tol:g}")
     return {"errors": [e]}
+
+
+# ====================================================================== interruptions
+class Interrupt(Observer):
+    """Stop a run as Ctrl-C (or ``exc``) would, at the ``output``-th output time
+    (the start counts as the first) or after the ``step``-th step of the run:
+    for tests of checkpoints and resumes."""
+
+    def __init__(self, *, output: int | None = None, step: int | None = None,
+                 exc=KeyboardInterrupt):
+        if (output is None) == (step is None):
+            raise ValueError("give one of output= and step=")
+        self.output, self.step, self.exc = output, step, exc
+        self.outputs = self.steps = 0
+
+    def observe(self, sim):
+        self.outputs += 1
+        if self.outputs == self.output:
+            raise self.exc("stopped at an output time")
+
+    def on_step(self, sim, dt, constraint):
+        self.steps += 1
+        if self.steps == self.step:
+            raise self.exc("stopped after a step")

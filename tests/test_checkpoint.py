@@ -14,21 +14,9 @@ import pytest
 
 from sphkit import ParameterError, get_scenario
 from sphkit.checkpoint import load
-from sphkit.observers import Observer
+from sphkit.testing import Interrupt
 
 WALL = ("wall_time", "output_time", "time_per_step")
-
-
-class StopAt(Observer):
-    """Raise KeyboardInterrupt at the k-th output time (as Ctrl-C would)."""
-
-    def __init__(self, k):
-        self.k, self.seen = k, 0
-
-    def observe(self, sim):
-        self.seen += 1
-        if self.seen == self.k:
-            raise KeyboardInterrupt
 
 
 def _same_report(a, b):
@@ -56,7 +44,7 @@ def test_resume_bit_identical(tmp_path, name, overrides):
     ck = tmp_path / "ck.npz"
     sim2 = sc.build(params)
     with pytest.raises(KeyboardInterrupt) as err:
-        sim2.run(sc.t_end(params), sc.output_times(params), [StopAt(3)], checkpoint=ck)
+        sim2.run(sc.t_end(params), sc.output_times(params), [Interrupt(output=3)], checkpoint=ck)
     assert err.value.report.status == "interrupted"
     saved = load(ck)
     assert saved.done == 2 and saved.t < sc.t_end(params)
@@ -158,18 +146,6 @@ def test_damaged_checkpoint_and_nothing_to_resume(tmp_path):
 # ----------------------------------------------------------------------
 # checkpoints between output times: every K steps, every M minutes, Ctrl-C
 # ----------------------------------------------------------------------
-class StopAtStep(Observer):
-    """Raise ``exc`` after the k-th step of this run."""
-
-    def __init__(self, k, exc=KeyboardInterrupt):
-        self.k, self.exc, self.n = k, exc, 0
-
-    def on_step(self, sim, dt, constraint):
-        self.n += 1
-        if self.n == self.k:
-            raise self.exc("stopped by the test")
-
-
 MID_CASES = [
     ("sod", {"n_left": 160}),                                      # leapfrog, numpy path
     ("sod", {"n_left": 1280, "t_end": 0.05}),                     # leapfrog, compiled 1D
@@ -204,9 +180,9 @@ def test_ctrl_c_keeps_the_last_sync_point_and_resumes_bit_identical(tmp_path, na
     ck = tmp_path / "ck.npz"
     sc, params, sim2 = _build(name, overrides)
     with pytest.raises(KeyboardInterrupt):
-        sim2.run(sc.t_end(params), sc.output_times(params), [StopAtStep(27)], checkpoint=ck)
+        sim2.run(sc.t_end(params), sc.output_times(params), [Interrupt(step=27)], checkpoint=ck)
     saved = load(ck)
-    assert saved.meta["steps"] == 20, saved.meta["steps"]
+    assert saved.steps == 20, saved.steps
     # shock-tube: step 20 is also an output time (dt = 0.005), whose checkpoint it is
     assert saved.mid == (name != "shock-tube")
 
@@ -227,10 +203,10 @@ def test_checkpoint_every_k_steps_survives_a_crash(tmp_path):
     ck = tmp_path / "ck.npz"
     sc, params, sim2 = _build(name, overrides)
     with pytest.raises(RuntimeError):
-        sim2.run(sc.t_end(params), sc.output_times(params), [StopAtStep(47, RuntimeError)],
+        sim2.run(sc.t_end(params), sc.output_times(params), [Interrupt(step=47, exc=RuntimeError)],
                  checkpoint=ck, checkpoint_every=20)
     saved = load(ck)
-    assert saved.mid and saved.meta["steps"] == 40
+    assert saved.mid and saved.steps == 40
     sc, params, sim3 = _build(name, overrides)
     sim3.run(sc.t_end(params), sc.output_times(params), resume=saved)
     for a, b in zip(_state(sim3), ref):
@@ -248,9 +224,9 @@ def test_checkpoint_minutes_and_results_independent_of_checkpoints(tmp_path):
     ck = tmp_path / "ck.npz"
     sc, params, sim2 = _build(name, overrides)
     with pytest.raises(RuntimeError):
-        sim2.run(sc.t_end(params), sc.output_times(params), [StopAtStep(35, RuntimeError)],
+        sim2.run(sc.t_end(params), sc.output_times(params), [Interrupt(step=35, exc=RuntimeError)],
                  checkpoint=ck, checkpoint_minutes=1e-11)
-    assert load(ck).meta["steps"] == 30
+    assert load(ck).steps == 30
     sc, params, sim3 = _build(name, overrides)
     sim3.run(sc.t_end(params), sc.output_times(params), checkpoint=tmp_path / "b.npz",
              checkpoint_every=10)
@@ -286,8 +262,8 @@ def test_cli_resume_from_a_mid_run_checkpoint_after_sigkill(tmp_path):
     while time.time() - t0 < 300 and p.poll() is None:
         try:
             c = load(ck)
-            if c.mid and c.meta["steps"] >= 200:
-                seen = c.meta["steps"]
+            if c.mid and c.steps >= 200:
+                seen = c.steps
                 break
         except ParameterError:
             pass

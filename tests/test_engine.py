@@ -785,7 +785,7 @@ def test_near_field_potential_is_computed_when_read_and_never_from_a_later_state
     with pytest.raises(RuntimeError, match="replaced its state"):
         stale.phi
     kept = sim.last
-    sim._reset_engine()                            # an output or sync point
+    sim.reset_engine()                             # an output or sync point
     p2 = p.copy()
     p2.x = p.x + 1e-3
     _, _, phi2 = _gravity_rhs(p2, DirectGravity(engine="compiled"), False)

@@ -22,7 +22,8 @@ from sphkit.errors import NumericalError
 from sphkit.fields import MATERIAL, Field, FieldOwner
 from sphkit.forces import Force
 from sphkit.integrators import RK4, Heun, Leapfrog, SolveIVP
-from sphkit.observers import Observer, SnapshotObserver
+from sphkit.observers import SnapshotObserver
+from sphkit.testing import Interrupt
 
 K = 3.0
 Q = Field("q", "evolved", default=1.0, doc="a tracer decaying at rate K")
@@ -125,15 +126,6 @@ def test_snapshot_carries_fields_in_their_dtypes(tmp_path):
     assert np.array_equal(rec.frames[-1]["fields"]["material"], d["material"])
 
 
-class InterruptAtStep(Observer):
-    def __init__(self, k):
-        self.k = k
-
-    def on_step(self, sim, dt, constraint):
-        if sim.steps == self.k:
-            raise KeyboardInterrupt
-
-
 @pytest.mark.parametrize("mid", [False, True], ids=["at-output", "mid-interval"])
 def test_resume_is_bit_identical_with_fields(tmp_path, mid):
     def build():
@@ -145,7 +137,7 @@ def test_resume_is_bit_identical_with_fields(tmp_path, mid):
     full.run(0.1, [0.03, 0.06])
     ck = tmp_path / "ck.npz"
     sim2 = build()
-    stop = InterruptAtStep(30) if mid else _StopAtOutput(3)
+    stop = Interrupt(step=30) if mid else Interrupt(output=3)
     with pytest.raises(KeyboardInterrupt):
         sim2.run(0.1, [0.03, 0.06], [stop], checkpoint=ck,
                  checkpoint_every=7 if mid else None)
@@ -157,16 +149,6 @@ def test_resume_is_bit_identical_with_fields(tmp_path, mid):
         assert np.array_equal(sim3.particles.fields[name], a), name
         assert sim3.particles.fields[name].dtype == a.dtype
     assert np.array_equal(sim3.particles.u, full.particles.u)
-
-
-class _StopAtOutput(Observer):
-    def __init__(self, k):
-        self.k, self.seen = k, 0
-
-    def observe(self, sim):
-        self.seen += 1
-        if self.seen == self.k:
-            raise KeyboardInterrupt
 
 
 def test_resume_refuses_other_fields(tmp_path):

@@ -88,7 +88,7 @@ def test_adaptive_step_lands_on_the_end_time():
     err = _error_at_t_end(sim)
     assert sim.t == pytest.approx(T_END, abs=1e-12)
     assert err < 1e-3, err
-    assert set(sim._binding) <= {"force", "cfl", "dt_max"}, sim._binding
+    assert set(sim.state.binding) <= {"force", "cfl", "dt_max"}, sim.state.binding
 
 
 @pytest.mark.parametrize("method", ["RK45", "DOP853"])

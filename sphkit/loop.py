@@ -1,0 +1,260 @@
+"""The run loop: output times, sync points, checkpoints and the drift accounting.
+
+:meth:`Simulation.run <sphkit.simulation.Simulation.run>` calls :func:`run`
+here. The :class:`~sphkit.simulation.Simulation` composes the components
+and evaluates the right-hand side; this module owns what a run keeps
+besides the state: the report as it grows, the sync points (every
+``sim.sync_steps`` steps: fresh neighbour lists, a held checkpoint), the
+checkpoints (:mod:`sphkit.checkpoint`) and the verdict at the end.
+"""
+from __future__ import annotations
+
+import numbers
+import time
+
+import attrs
+import numpy as np
+
+from .checks import verdict
+from .errors import ParameterError
+from .report import RunReport
+
+__all__ = ["run", "SyncPoints"]
+
+
+@attrs.define(eq=False)
+class SyncPoints:
+    """What a run's sync points need: where and when to write a checkpoint,
+    and the state held since the last sync point (written on Ctrl-C)."""
+
+    report: RunReport
+    path: object = None
+    sync_steps: int = 100
+    every: int | None = None
+    minutes: float | None = None
+    steps0: int = 0
+    evals0: int = 0
+    done: int = 0
+    last_step: int = 0
+    last_wall: float = attrs.field(factory=time.perf_counter)
+    held: tuple | None = None
+
+    def due(self, steps: int) -> bool:
+        return (steps - self.steps0) % self.sync_steps == 0
+
+    def reached(self, sim) -> None:
+        """Every ``sync_steps`` steps: fresh neighbour lists; with a checkpoint
+        path, hold this state (written on Ctrl-C) and write it when one is due."""
+        sim.reset_engine()
+        if self.path is None:
+            return
+        from .checkpoint import capture, write
+        self.held = capture(sim, self.report, self.done, sim.particles.h, self.steps0,
+                            self.evals0, mid=True)
+        now = time.perf_counter()
+        due = (self.every is not None and sim.steps - self.last_step >= self.every) or \
+            (self.minutes is not None and now - self.last_wall >= 60.0 * self.minutes)
+        if due:
+            write(self.path, *self.held)
+            self.written(sim.steps, now)
+
+    def written(self, steps: int, now: float | None = None) -> None:
+        self.held = None
+        self.last_step = steps
+        self.last_wall = time.perf_counter() if now is None else now
+
+
+def _number(name, value, *, positive=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ParameterError(f"{name} = {value!r}; expected a number")
+    value = float(value)
+    if not np.isfinite(value) or (positive and not value > 0):
+        raise ParameterError(f"{name} = {value!r}; expected a finite number"
+                             + (" > 0" if positive else ""))
+    return value
+
+
+def _check_args(sim, t_end, output_times, checkpoint, resume, checkpoint_every,
+                checkpoint_minutes):
+    """The arguments of :func:`run`, checked before any work: ``(t_end, times)``."""
+    if checkpoint_every is not None and (isinstance(checkpoint_every, bool)
+                                         or not isinstance(checkpoint_every, numbers.Integral)
+                                         or checkpoint_every < 1):
+        raise ParameterError(f"checkpoint_every = {checkpoint_every!r}; expected an integer "
+                             ">= 1 (or None)")
+    if checkpoint_minutes is not None:
+        _number("checkpoint_minutes", checkpoint_minutes, positive=True)
+    for name, val in (("checkpoint_every", checkpoint_every),
+                      ("checkpoint_minutes", checkpoint_minutes)):
+        if val is not None and checkpoint is None:
+            raise ParameterError(f"{name} = {val!r} needs a checkpoint path")
+    t_first = resume.t_start if resume is not None else sim.t
+    t_end = _number("t_end", t_end)
+    if t_end <= t_first:
+        raise ParameterError(f"t_end = {t_end!r}; expected a finite time > t = {t_first!r}")
+    if output_times is not None:
+        if isinstance(output_times, (str, bytes)) or not np.iterable(output_times):
+            raise ParameterError(f"output_times = {output_times!r}; expected a sequence of "
+                                 "numbers")
+        output_times = [_number("output time", t) for t in output_times]
+        bad = [t for t in output_times if not (t_first <= t <= t_end)]
+        if bad:
+            raise ParameterError(f"output times {bad} lie outside [{t_first}, {t_end}]")
+    times = sorted({t for t in (output_times or ()) if t_first < t < t_end} | {t_end})
+    return t_end, times
+
+
+def run(sim, t_end, output_times=None, observers=(), checkpoint=None, resume=None,
+        checkpoint_every=None, checkpoint_minutes=None) -> RunReport:
+    """Run ``sim`` to ``t_end``; see :meth:`sphkit.simulation.Simulation.run`."""
+    t_end, times = _check_args(sim, t_end, output_times, checkpoint, resume,
+                               checkpoint_every, checkpoint_minutes)
+    sim.t_end = t_end
+    sim._observers = tuple(observers)
+    report = RunReport(scenario=sim.name, n_particles=sim.particles.n,
+                       n_fixed=int(sim.particles.fixed.sum()), dim=sim.particles.dim,
+                       t_start=sim.t, components=sim.describe())
+    wall0 = time.perf_counter()
+    sync = SyncPoints(report=report, path=checkpoint, sync_steps=sim.sync_steps,
+                      every=checkpoint_every, minutes=checkpoint_minutes, steps0=sim.steps,
+                      evals0=sim.rhs_evals, last_step=sim.steps, last_wall=wall0)
+    sim._sync = sync
+    try:
+        t_out0 = time.perf_counter()
+        c0 = _resume(sim, resume, report, sync) if resume is not None else \
+            _start(sim, report, sync)
+        report.output_time += time.perf_counter() - t_out0
+        for t_out in times[sync.done - 1:]:
+            sim.integrator.advance(sim, sim.t, t_out)
+            t_out0 = time.perf_counter()
+            sim.t = t_out
+            _output(sim, report, sync, c0)
+            report.output_time += time.perf_counter() - t_out0
+    except BaseException as exc:
+        held, sim._sync = sync.held, None
+        if isinstance(exc, KeyboardInterrupt) and held is not None:
+            from .checkpoint import write
+            write(checkpoint, *held)       # Ctrl-C: the last sync point survives
+        report.status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+        report.error = f"{type(exc).__name__}: {exc}"
+        _finish(sim, report, wall0, sync)
+        try:
+            exc.report = report
+        except AttributeError:  # pragma: no cover - exotic exception types
+            pass
+        raise
+    sim._sync = None
+    _finish(sim, report, wall0, sync, judge=True)
+    return report
+
+
+def _start(sim, report, sync) -> dict:
+    """The first output time (the start): evaluate, record, start checks and observers."""
+    sim.reset_engine()
+    h_pre = sim.particles.h.copy()
+    sim.refresh()
+    c0 = sim.conserved()
+    record_output(sim, report, c0)
+    for chk in sim.checks:
+        chk.start(sim)
+        chk.observe(sim)
+    for ob in sim._observers:
+        ob.start(sim)
+    for ob in sim._observers:
+        ob.observe(sim)
+    sync.done = 1
+    if sync.path is not None:
+        _save(sim, report, sync, h_pre)
+    return c0
+
+
+def _resume(sim, resume, report, sync) -> dict:
+    """Continue from a checkpoint: state, counters and the report so far put back."""
+    sync.done = resume.restore(sim, report)
+    sync.steps0 = sync.evals0 = 0
+    sim.reset_engine()
+    if resume.mid:
+        resume.restore_last(sim)
+    else:
+        sim.refresh()
+    resume.restore_counters(sim)
+    sync.last_step = sim.steps
+    for ob in sim._observers:
+        ob.start(sim)
+    return report.conserved[0]
+
+
+def _output(sim, report, sync, c0) -> None:
+    """One output time after the start: evaluate, record, checks, observers, checkpoint."""
+    sim.reset_engine()
+    h_pre = sim.particles.h.copy()
+    sim.refresh()
+    record_output(sim, report, c0)
+    for chk in sim.checks:
+        chk.observe(sim)
+    for ob in sim._observers:
+        ob.observe(sim)
+    sync.done += 1
+    if sync.path is not None:
+        _save(sim, report, sync, h_pre)
+
+
+def _save(sim, report, sync, h_pre) -> None:
+    from .checkpoint import save
+    save(sync.path, sim, report, sync.done, h_pre, sync.steps0, sync.evals0)
+    sync.written(sim.steps)
+
+
+def record_output(sim, report, c0) -> None:
+    """The conserved quantities, their drifts and the errors at an output time."""
+    c = sim.conserved()
+    report.conserved.append(c)
+    p = sim.particles
+    work = None if sim.boundary is None else sim.boundary.work(c["t"] - c0["t"])
+    if (work is None and p.fixed.any() and np.any(p.v[p.fixed] != 0)
+            or sim.eos.barotropic):
+        # moving boundary particles do work on the fluid, and a barotropic
+        # equation of state keeps no internal energy: the total is not closed
+        report.energy_drift = float("nan")
+    else:
+        scale_e = max(abs(c0["E_tot"]), c0["E_kin"] + c0["E_th"] + abs(c0["E_pot"]), 1e-300)
+        report.energy_drift = max(report.energy_drift,
+                                  abs(c["E_tot"] - c0["E_tot"] - (work or 0.0)) / scale_e)
+    if p.fixed.any():
+        # fixed particles are walls: their forces on the fluid are external
+        report.momentum_drift = float("nan")
+    else:
+        scale_p = max([r["momentum_scale"] for r in report.conserved] + [1e-300])
+        dp = np.linalg.norm(np.subtract(c["momentum"], c0["momentum"]))
+        report.momentum_drift = max(report.momentum_drift, float(dp / scale_p))
+    if "angular_momentum" in c and not p.fixed.any():
+        scale_l = max([r["angular_momentum_scale"] for r in report.conserved] + [1e-300])
+        dl = np.linalg.norm(np.subtract(c["angular_momentum"], c0["angular_momentum"]))
+        prev, now = report.angular_momentum_drift, float(dl / scale_l)
+        report.angular_momentum_drift = now if prev != prev else max(prev, now)
+    err = sim.errors_now()
+    if err is not None:
+        report.errors.append(err)
+
+
+def _finish(sim, report, wall0, sync, judge=False) -> None:
+    """Cost, counters and (``judge``) the verdict; observers' ``finish``."""
+    st = sim.state
+    report.wall_time = time.perf_counter() - wall0
+    report.steps = st.steps - sync.steps0
+    report.rhs_evals = st.rhs_evals - sync.evals0
+    report.t_end = sim.t
+    report.binding = dict(st.binding)
+    report.dt_min, report.dt_max = st.dt_min, st.dt_max
+    if sim.smoothing.adaptive:
+        report.counters["h_failures"] = st.h_failures
+    if st.fixed_over > 0:
+        report.counters["fixed_dt/policy_dt"] = round(st.fixed_over, 3)
+    if sim.engine_rebuilds is not None:
+        report.counters["neighbour_list_builds"] = sim.engine_rebuilds
+    if judge:
+        results = [chk.evaluate(sim, report) for chk in sim.checks]
+        report.checks = [r.to_dict() for r in results]
+        report.status = verdict(results)
+    for ob in sim._observers:
+        ob.finish(sim, report)
