@@ -19,6 +19,7 @@ import attrs
 import numpy as np
 
 from .errors import ParameterError
+from .validators import finite, integer, optional
 
 __all__ = ["Boundary", "OpenEnds"]
 
@@ -47,14 +48,14 @@ class OpenEnds(Boundary):
     end time; :class:`~plugins.sphkit_sod.shocktube.ShockTube` sizes it so.
     """
 
-    lo: float
-    hi: float
-    axis: int = 0
+    lo: float = attrs.field(validator=finite)
+    hi: float = attrs.field(validator=finite)
+    axis: int = attrs.field(default=0, validator=integer(min=0, max=2))
     #: the rate at which the reservoirs' pressure does work on the gas between
     #: the ends, ``p_lo v_lo - p_hi v_hi`` (per unit area) while the far states
     #: hold there; given, the energy check is judged against
     #: ``E(t) = E(0) + work_rate t`` instead of not at all
-    work_rate: float | None = None
+    work_rate: float | None = attrs.field(default=None, validator=optional(finite))
 
     def __attrs_post_init__(self):
         if not (np.isfinite(self.lo) and np.isfinite(self.hi) and self.lo < self.hi):

@@ -12,17 +12,10 @@ from typing import ClassVar
 import attrs
 import numpy as np
 
-from .errors import ParameterError, NumericalError, format_indices
+from .errors import NumericalError, format_indices
+from .validators import greater_than, positive
 
 __all__ = ["EquationOfState", "IdealGas", "Polytrope", "Isothermal", "Tait"]
-
-
-def _gt(bound):
-    def check(instance, attribute, value):
-        if not value > bound:
-            raise ParameterError(f"{type(instance).__name__}.{attribute.name} = {value!r}; "
-                                 f"expected > {bound}")
-    return check
 
 
 def check_state(rho, u=None):
@@ -80,7 +73,7 @@ class IdealGas(EquationOfState):
         Adiabatic index, > 1 (1.4 for air, 5/3 monatomic).
     """
 
-    gamma: float = attrs.field(default=1.4, validator=_gt(1.0))
+    gamma: float = attrs.field(default=1.4, validator=greater_than(1.0))
 
     def pressure(self, rho, u):
         return (self.gamma - 1.0) * np.asarray(rho) * np.asarray(u)
@@ -100,8 +93,8 @@ class Polytrope(EquationOfState):
     """
 
     barotropic: ClassVar[bool] = True
-    K: float = attrs.field(default=1.0, validator=_gt(0.0))
-    gamma: float = attrs.field(default=2.0, validator=_gt(0.0))
+    K: float = attrs.field(default=1.0, validator=positive)
+    gamma: float = attrs.field(default=2.0, validator=positive)
 
     def pressure(self, rho, u=None):
         return self.K * np.asarray(rho, dtype=float)**self.gamma
@@ -123,7 +116,7 @@ class Isothermal(EquationOfState):
     r"""Isothermal gas, :math:`p = c_s^2 \rho`."""
 
     barotropic: ClassVar[bool] = True
-    cs: float = attrs.field(default=1.0, validator=_gt(0.0))
+    cs: float = attrs.field(default=1.0, validator=positive)
 
     def pressure(self, rho, u=None):
         return self.cs**2 * np.asarray(rho, dtype=float)
@@ -144,9 +137,9 @@ class Tait(EquationOfState):
     """
 
     barotropic: ClassVar[bool] = True
-    rho0: float = attrs.field(default=1000.0, validator=_gt(0.0))
-    c0: float = attrs.field(default=10.0, validator=_gt(0.0))
-    gamma: float = attrs.field(default=7.0, validator=_gt(0.0))
+    rho0: float = attrs.field(default=1000.0, validator=positive)
+    c0: float = attrs.field(default=10.0, validator=positive)
+    gamma: float = attrs.field(default=7.0, validator=positive)
 
     @property
     def B(self) -> float:

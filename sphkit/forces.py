@@ -13,6 +13,7 @@ import attrs
 import numpy as np
 
 from .errors import ParameterError
+from .validators import check_number, positive
 
 __all__ = ["Force", "VelocityDamping", "ConstantAcceleration"]
 
@@ -36,21 +37,23 @@ class VelocityDamping(Force):
         Damping time (> 0); about a sound-crossing time relaxes fastest.
     """
 
-    tau: float = 1.0
-
-    def __attrs_post_init__(self):
-        if not self.tau > 0:
-            raise ParameterError(f"VelocityDamping.tau = {self.tau!r}; expected > 0")
+    tau: float = attrs.field(default=1.0, validator=positive)
 
     def acceleration(self, sim, x, v, t):
         return -v / self.tau
+
+
+def _components(name: str, g) -> tuple:
+    """``g`` as a tuple of finite floats, or a ParameterError naming the component."""
+    items = list(g) if isinstance(g, (list, tuple, np.ndarray)) else [g]
+    return tuple(check_number(f"{name}[{i}]", a) for i, a in enumerate(items))
 
 
 @attrs.define(frozen=True)
 class ConstantAcceleration(Force):
     """A uniform field, e.g. gravity near a surface ``g = (0, -9.81)``."""
 
-    g: tuple = attrs.field(converter=lambda g: tuple(float(a) for a in np.atleast_1d(g)))
+    g: tuple = attrs.field(converter=lambda g: _components("ConstantAcceleration.g", g))
 
     def acceleration(self, sim, x, v, t):
         if len(self.g) != x.shape[1]:

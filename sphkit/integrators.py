@@ -20,6 +20,7 @@ import numpy as np
 
 from .errors import NumericalError, ParameterError, did_you_mean
 from .timestep import StepInfo
+from .validators import number, optional, positive
 
 __all__ = ["Integrator", "ExplicitRK", "RK4", "Heun", "Euler", "Leapfrog", "SolveIVP",
            "INTEGRATORS", "get_integrator"]
@@ -28,10 +29,8 @@ __all__ = ["Integrator", "ExplicitRK", "RK4", "Heun", "Euler", "Leapfrog", "Solv
 INTEGRATORS: dict[str, type["Integrator"]] = {}
 
 
-def _dt_check(instance, attribute, value):
-    if value is not None and not (np.isfinite(value) and value > 0):
-        raise ParameterError(f"{type(instance).__name__}.dt = {value!r}; expected dt > 0 "
-                             "or None for an adaptive step")
+#: a fixed step, or None for an adaptive one
+_dt_check = optional(number(gt=0, expected="dt > 0 or None for an adaptive step"))
 
 
 def _remaining(t, t1):
@@ -217,18 +216,15 @@ class SolveIVP(Integrator):
     name: ClassVar[str] = "solve_ivp"
     order: ClassVar[int] = 5
     method: str = "RK45"
-    rtol: float = 1e-6
-    atol: float = 1e-9
-    max_step: float = np.inf
+    rtol: float = attrs.field(default=1e-6, validator=positive)
+    atol: float = attrs.field(default=1e-9, validator=positive)
+    max_step: float = attrs.field(default=np.inf, validator=number(gt=0, finite=False))
 
     def __attrs_post_init__(self):
         if self.method not in _IVP_METHODS:
             raise ParameterError(f"SolveIVP.method = {self.method!r}"
                                  f"{did_you_mean(self.method, _IVP_METHODS)}; "
                                  f"expected one of {', '.join(_IVP_METHODS)}")
-        for k in ("rtol", "atol"):
-            if not getattr(self, k) > 0:
-                raise ParameterError(f"SolveIVP.{k} = {getattr(self, k)!r}; expected > 0")
 
     def advance(self, sim, t0, t1):
         from scipy.integrate import solve_ivp

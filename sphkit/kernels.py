@@ -19,6 +19,7 @@ import attrs
 import numpy as np
 
 from .errors import ParameterError, did_you_mean
+from .validators import integer, one_of
 
 __all__ = ["Kernel", "CubicSpline", "WendlandC2", "WendlandC4", "QuinticSpline",
            "KERNELS", "get_kernel"]
@@ -27,9 +28,8 @@ __all__ = ["Kernel", "CubicSpline", "WendlandC2", "WendlandC4", "QuinticSpline",
 KERNELS: dict[str, type["Kernel"]] = {}
 
 
-def _check_dim(instance, attribute, value):
-    if value not in (1, 2, 3):
-        raise ParameterError(f"{type(instance).__name__}: dim = {value!r}; expected 1, 2 or 3")
+#: a kernel's dimension: an int 1, 2 or 3
+_check_dim = [integer(expected="1, 2 or 3"), one_of((1, 2, 3))]
 
 
 def _ipow(h, d: int):

@@ -13,6 +13,7 @@ import numpy as np
 
 from .hydro import density_sum, pair_sum
 from .errors import ParameterError
+from .validators import integer, positive
 from .neighbours import PairCache, Pairs, find_pairs
 
 __all__ = ["SmoothingLength", "ConstantH", "AdaptiveH", "DensityResult"]
@@ -60,10 +61,7 @@ class ConstantH(SmoothingLength):
         return DensityResult(density_sum(kernel, pairs, m, h), h, None, pairs)
 
 
-def _positive(instance, attribute, value):
-    if not value > 0:
-        raise ParameterError(f"{type(instance).__name__}.{attribute.name} = {value!r}; "
-                             "expected > 0")
+_positive = positive
 
 
 @attrs.define(frozen=True)
@@ -107,7 +105,7 @@ class AdaptiveH(SmoothingLength):
     adaptive: ClassVar[bool] = True
     eta: float = attrs.field(default=1.2, validator=_positive)
     tol: float = attrs.field(default=1e-5, validator=_positive)
-    max_iter: int = attrs.field(default=30, validator=_positive)
+    max_iter: int = attrs.field(default=30, validator=integer(min=1))
     h_min: float = 0.0
     h_max: float = np.inf
     slack: float = 1.05

@@ -14,15 +14,14 @@ import attrs
 import numpy as np
 
 from .errors import NumericalError, ParameterError, format_indices
+from .validators import in_range, number
 
 __all__ = ["Constraint", "CFL", "ForceCriterion", "EnergyCriterion", "Approach",
            "TimestepPolicy", "StepInfo"]
 
 
-def _courant(instance, attribute, value):
-    if not 0 < value <= 1:
-        raise ParameterError(f"{type(instance).__name__}.{attribute.name} = {value!r}; "
-                             "expected 0 < value <= 1")
+#: a Courant-like factor, 0 < C <= 1
+_courant = in_range(0, 1, lo_open=True)
 
 
 @attrs.define(frozen=True)
@@ -198,8 +197,8 @@ class TimestepPolicy:
     """
 
     constraints: tuple = attrs.field(factory=_default_constraints, converter=tuple)
-    dt_max: float = np.inf
-    dt_min: float = 1e-12
+    dt_max: float = attrs.field(default=np.inf, validator=number(gt=0, finite=False))
+    dt_min: float = attrs.field(default=1e-12, validator=number(ge=0))
 
     def __attrs_post_init__(self):
         if not self.constraints:

@@ -6,14 +6,9 @@ import abc
 import attrs
 import numpy as np
 
-from .errors import ParameterError
+from .validators import non_negative
 
 __all__ = ["Viscosity", "MonaghanViscosity"]
-
-
-def _nonneg(instance, attribute, value):
-    if not value >= 0:
-        raise ParameterError(f"{type(instance).__name__}.{attribute.name} = {value!r}; expected >= 0")
 
 
 @attrs.define(frozen=True)
@@ -66,9 +61,9 @@ class MonaghanViscosity(Viscosity):
         Regulariser, in units of h^2; default 0.01.
     """
 
-    alpha: float = attrs.field(default=1.0, validator=_nonneg)
-    beta: float = attrs.field(default=2.0, validator=_nonneg)
-    eps: float = attrs.field(default=0.01, validator=_nonneg)
+    alpha: float = attrs.field(default=1.0, validator=non_negative)
+    beta: float = attrs.field(default=2.0, validator=non_negative)
+    eps: float = attrs.field(default=0.01, validator=non_negative)
 
     def pi(self, vr, r2, h_ij, rho_ij, c_ij):
         mu = np.minimum(h_ij * vr / (r2 + self.eps * h_ij * h_ij), 0.0)

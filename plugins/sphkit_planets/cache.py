@@ -25,6 +25,7 @@ import numpy as np
 
 from sphkit import Particles
 from sphkit.errors import ParameterError
+from sphkit.validators import integer, positive
 
 from .planet import place_particles, polytrope_K, relax
 
@@ -40,19 +41,6 @@ _log = logging.getLogger("sphkit.planets")
 
 
 # ----------------------------------------------------------------------
-def _nonneg_int(lo):
-    def check(instance, attribute, value):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-            raise ParameterError(f"PlanetSpec.{attribute.name} = {value!r}; expected an "
-                                 f"integer >= {lo}")
-    return check
-
-
-def _positive(instance, attribute, value):
-    if not (np.isfinite(value) and value > 0):
-        raise ParameterError(f"PlanetSpec.{attribute.name} = {value!r}; expected > 0")
-
-
 @attrs.frozen
 class PlanetSpec:
     """Dimensionless recipe of a relaxed planet (G = M = R = 1); the cache key.
@@ -80,16 +68,16 @@ class PlanetSpec:
         Shortest and longest relaxation [t_dyn].
     """
 
-    n: int = attrs.field(default=600, validator=_nonneg_int(8))
+    n: int = attrs.field(default=600, validator=integer(min=8))
     omega: float = attrs.field(default=0.0, converter=lambda w: float(f"{float(w):.10g}"))
     lattice: str = "hcp"
-    seed: int = attrs.field(default=0, validator=_nonneg_int(0))
-    eta: float = attrs.field(default=1.2, converter=float, validator=_positive)
-    tau: float = attrs.field(default=0.3, converter=float, validator=_positive)
-    tol: float = attrs.field(default=0.01, converter=float, validator=_positive)
-    creep_tol: float = attrs.field(default=1e-3, converter=float, validator=_positive)
+    seed: int = attrs.field(default=0, validator=integer(min=0))
+    eta: float = attrs.field(default=1.2, converter=float, validator=positive)
+    tau: float = attrs.field(default=0.3, converter=float, validator=positive)
+    tol: float = attrs.field(default=0.01, converter=float, validator=positive)
+    creep_tol: float = attrs.field(default=1e-3, converter=float, validator=positive)
     t_min: float = attrs.field(default=2.0, converter=float)
-    t_max: float = attrs.field(default=30.0, converter=float, validator=_positive)
+    t_max: float = attrs.field(default=30.0, converter=float, validator=positive)
 
     def __attrs_post_init__(self):
         if self.lattice not in ("hcp", "cubic"):

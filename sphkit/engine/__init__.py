@@ -40,6 +40,7 @@ from .. import _threads
 from .._permute import gather, inverse, scatter
 from .._threads import run, set_threads
 from ..errors import ParameterError
+from ..validators import check_number
 
 __all__ = ["CompiledEngine", "set_threads", "threads", "available", "COMPILED_ABOVE"]
 
@@ -118,11 +119,9 @@ class CompiledEngine:
             raise codegen.NotCompilable("numba is not installed")
         self.kernel, self.viscosity, self.smoothing, self.box = kernel, viscosity, smoothing, box
         self.adaptive = type(smoothing) is AdaptiveH
-        self.skin = float(skin)
-        if not 0.0 <= self.skin < 10.0:       # (False for NaN)
-            raise ParameterError(f"CompiledEngine: skin = {skin!r}; expected a number in "
-                                 "[0, 10) (the lists' extra radius, as a fraction of the "
-                                 "kernel's reach)")
+        self.skin = check_number("CompiledEngine: skin", skin, ge=0.0, lt=10.0,
+                                 expected="in [0, 10) (the lists' extra radius, as a "
+                                 "fraction of the kernel's reach)")
         self.leaf_size = int(leaf_size)
         self.n_threads = _threads.threads()
         self.mod = codegen.generate(kernel, viscosity)

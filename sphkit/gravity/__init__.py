@@ -59,6 +59,7 @@ import attrs
 import numpy as np
 
 from ..errors import ParameterError, did_you_mean
+from ..validators import integer, positive
 from .softening import softened_force, softened_potential, softening_gradh
 
 __all__ = ["Gravity", "DirectGravity", "softened_force", "softened_potential",
@@ -68,15 +69,7 @@ __all__ = ["Gravity", "DirectGravity", "softened_force", "softened_potential",
 GRAVITY_METHODS = ("auto", "direct", "tree")
 
 
-def _positive(instance, attribute, value):
-    if not value > 0:
-        raise ParameterError(f"{type(instance).__name__}.{attribute.name} = {value!r}; expected > 0")
-
-
-def _positive_int(instance, attribute, value):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ParameterError(
-            f"{type(instance).__name__}.{attribute.name} = {value!r}; expected an integer >= 1")
+_positive_int = integer(min=1)
 
 
 @attrs.define
@@ -97,7 +90,7 @@ class Gravity(abc.ABC):
         6.674e-11 in SI).
     """
 
-    G: float = attrs.field(default=1.0, validator=_positive)
+    G: float = attrs.field(default=1.0, validator=positive)
 
     @abc.abstractmethod
     def accelerations(self, x: np.ndarray, m: np.ndarray, h: np.ndarray

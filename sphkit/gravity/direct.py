@@ -5,6 +5,7 @@ import attrs
 import numpy as np
 
 from ..errors import ParameterError, ParticleError, all_finite, format_indices
+from ..validators import one_of
 from . import Gravity, _positive_int
 from .softening import BAND, _force_over_r_and_potential
 
@@ -119,13 +120,7 @@ class DirectGravity(Gravity):
     """
 
     chunk_elements: int = attrs.field(default=2**17, validator=_positive_int)
-    engine: str = attrs.field(default="auto")
-
-    @engine.validator
-    def _check_engine(self, attribute, value):
-        if value not in ("auto", "numpy", "compiled"):
-            raise ParameterError(f"DirectGravity.engine = {value!r}; expected 'auto', "
-                                 "'numpy' or 'compiled'")
+    engine: str = attrs.field(default="auto", validator=one_of(("auto", "numpy", "compiled")))
 
     @property
     def compiled(self) -> bool:

@@ -123,7 +123,7 @@ import numpy as np
 
 from .._permute import gather, inverse, scatter
 from .._threads import run
-from ..errors import ParameterError, did_you_mean
+from ..validators import number, one_of
 from . import Gravity, _positive_int
 from .direct import _check_inputs
 
@@ -598,24 +598,15 @@ def _kernels():
 # ----------------------------------------------------------------------
 # the solver
 # ----------------------------------------------------------------------
-def _check_theta(instance, attribute, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
-            or not 0.0 < float(value) <= 1.5:
-        raise ParameterError(
-            f"{type(instance).__name__}.theta = {value!r}; expected an opening angle "
-            "0 < theta <= 1.5 (0.5 is usual; smaller is more accurate and slower)")
+_check_theta = number(gt=0.0, le=1.5, expected="an opening angle 0 < theta <= 1.5 (0.5 is "
+                      "usual; smaller is more accurate and slower)")
 
 
 #: the precisions of the multipole sums (:attr:`TreeGravity.multipole_precision`)
 PRECISIONS = {"single": np.float32, "double": np.float64}
 
 
-def _check_precision(instance, attribute, value):
-    if not isinstance(value, str) or value not in PRECISIONS:
-        raise ParameterError(
-            f"{type(instance).__name__}.multipole_precision = {value!r}; expected one of "
-            f"{', '.join(map(repr, PRECISIONS))}"
-            f"{did_you_mean(value, PRECISIONS) if isinstance(value, str) else ''}")
+_check_precision = one_of(PRECISIONS)
 
 
 @attrs.define

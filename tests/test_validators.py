@@ -1,0 +1,198 @@
+"""Shared parameter validators (sphkit.validators), and every component's numeric
+fields refusing wrong types and values with a ParameterError that names them.
+
+The component classes are found by walking the subclasses of the role base
+classes, so a new kernel, EoS, integrator, force ... is checked here the
+moment it is defined."""
+from __future__ import annotations
+
+import inspect
+import math
+
+import attrs
+import numpy as np
+import pytest
+
+import sphkit
+from sphkit import validators as V
+from sphkit.boundaries import Boundary
+from sphkit.eos import EquationOfState
+from sphkit.errors import ParameterError
+from sphkit.forces import Force
+from sphkit.gravity import Gravity
+from sphkit.integrators import Integrator
+from sphkit.kernels import Kernel
+from sphkit.smoothing import SmoothingLength
+from sphkit.timestep import Constraint, TimestepPolicy
+from sphkit.viscosity import Viscosity
+
+import sphkit.gravity.tree  # noqa: F401  (defines TreeGravity)
+import sphkit_planets  # noqa: F401  (the plugins' components: RotatingDamping, ...)
+import sphkit_sod  # noqa: F401
+
+ROLES = (Kernel, EquationOfState, Viscosity, SmoothingLength, Integrator, Constraint,
+         Gravity, Force, Boundary)
+
+#: arguments a class needs to be constructed at all
+REQUIRED = {"OpenEnds": {"lo": 0.0, "hi": 1.0}, "Approach": {"bodies": [0, 1]},
+            "ConstantAcceleration": {"g": (0.0, -1.0)}}
+#: fields for which a negative number is a valid value
+NEGATIVE_OK = {"OpenEnds.lo", "OpenEnds.work_rate", "OpenEnds.hi"}
+#: fields whose bounds are set by the smoothing-parameter bounds (issue 22, section 4),
+#: not by these shared validators yet
+PENDING = {"AdaptiveH.h_min", "AdaptiveH.h_max", "AdaptiveH.slack"}
+
+
+def _subclasses(cls):
+    for sub in cls.__subclasses__():
+        yield sub
+        yield from _subclasses(sub)
+
+
+def component_classes():
+    found = {c for role in ROLES for c in _subclasses(role)} | {TimestepPolicy}
+    return sorted((c for c in found if attrs.has(c) and not inspect.isabstract(c)
+                   and c.__module__.split(".")[0] in ("sphkit", "sphkit_sod", "sphkit_planets")),
+                  key=lambda c: (c.__module__, c.__name__))
+
+
+def numeric_fields(cls):
+    for f in attrs.fields(cls):
+        t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+        words = set(t.replace("|", " ").split())
+        if f.init and words & {"float", "int"} and not words & {"bool", "tuple", "str"}:
+            yield f
+
+
+BAD = {"string": "1.5", "nan": float("nan"), "bool": True, "negative": -1.0}
+
+
+def cases():
+    out = []
+    for cls in component_classes():
+        for f in numeric_fields(cls):
+            name = f"{cls.__name__}.{f.name}"
+            for label, value in BAD.items():
+                if label == "negative" and name in NEGATIVE_OK:
+                    continue
+                marks = ()
+                if name in PENDING:
+                    marks = pytest.mark.xfail(reason="bounded by the smoothing-parameter "
+                                                     "bounds, not by the shared validators")
+                out.append(pytest.param(cls, f.name, value, id=f"{name}-{label}", marks=marks))
+            if "int" in str(f.type) and "float" not in str(f.type):
+                out.append(pytest.param(cls, f.name, 2.5, id=f"{name}-non-integer"))
+    return out
+
+
+def test_the_walk_finds_the_components():
+    names = {c.__name__ for c in component_classes()}
+    assert {"IdealGas", "Tait", "CubicSpline", "WendlandC4", "MonaghanViscosity",
+            "AdaptiveH", "Leapfrog", "SolveIVP", "CFL", "DirectGravity", "TreeGravity",
+            "VelocityDamping", "OpenEnds", "TimestepPolicy", "RotatingDamping"} <= names
+    for n in ("IdealGas", "CubicSpline", "Leapfrog", "MonaghanViscosity"):
+        assert n in sphkit.__all__
+
+
+@pytest.mark.parametrize("cls, field, value", cases())
+def test_numeric_fields_refuse_bad_values(cls, field, value):
+    kwargs = {**REQUIRED.get(cls.__name__, {}), field: value}
+    with pytest.raises(ParameterError) as info:
+        cls(**kwargs)
+    msg = str(info.value)
+    assert f"{cls.__name__}.{field} = {value!r}" in msg, msg
+    assert "expected" in msg, msg
+
+
+def test_ideal_gas_string_gamma():
+    with pytest.raises(ParameterError, match=r"IdealGas\.gamma = '1\.4'; expected a number > 1"):
+        sphkit.IdealGas("1.4")
+
+
+@pytest.mark.parametrize("cls", component_classes(), ids=lambda c: c.__name__)
+def test_defaults_and_numpy_scalars_accepted(cls):
+    obj = cls(**REQUIRED.get(cls.__name__, {}))
+    changes = {}
+    for f in numeric_fields(cls):
+        value = getattr(obj, f.name)
+        if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+            changes[f.name] = np.int64(value)
+        elif isinstance(value, float):
+            changes[f.name] = np.float64(value)
+    again = cls(**{**REQUIRED.get(cls.__name__, {}), **changes})
+    for k, v in changes.items():
+        assert getattr(again, k) == v
+
+
+# ---------------------------------------------------------------- the validators themselves
+@attrs.define
+class Toy:
+    a: float = attrs.field(default=1.0, validator=V.positive)
+    b: float = attrs.field(default=0.0, validator=V.non_negative)
+    c: float = attrs.field(default=0.0, validator=V.finite)
+    d: float = attrs.field(default=0.5, validator=V.in_range(0, 1, lo_open=True))
+    n: int = attrs.field(default=3, validator=V.integer(min=1))
+    s: str = attrs.field(default="single", validator=V.one_of(("single", "double")))
+    o: float | None = attrs.field(default=None, validator=V.optional(V.positive))
+    w: float = attrs.field(default=math.inf, validator=V.number(gt=0, finite=False))
+
+
+@pytest.mark.parametrize("field, value, text", [
+    ("a", 0.0, "Toy.a = 0.0; expected > 0"),
+    ("a", -2, "Toy.a = -2; expected > 0"),
+    ("a", "1", "Toy.a = '1'; expected a number > 0"),
+    ("a", None, "Toy.a = None; expected a number > 0"),
+    ("a", True, "Toy.a = True; expected a number > 0"),
+    ("a", np.bool_(True), "expected a number > 0"),
+    ("a", math.inf, "Toy.a = inf; expected > 0 (a finite number)"),
+    ("a", math.nan, "Toy.a = nan; expected > 0 (a finite number)"),
+    ("a", 1 + 2j, "expected a number > 0"),
+    ("b", -1e-300, "Toy.b = -1e-300; expected >= 0"),
+    ("c", -math.inf, "Toy.c = -inf; expected a finite number"),
+    ("d", 0, "Toy.d = 0; expected 0 < value <= 1"),
+    ("d", 1.0000001, "expected 0 < value <= 1"),
+    ("n", 2.5, "Toy.n = 2.5; expected an integer >= 1"),
+    ("n", 3.0, "Toy.n = 3.0; expected an integer >= 1"),
+    ("n", 0, "Toy.n = 0; expected an integer >= 1"),
+    ("n", False, "Toy.n = False; expected an integer >= 1"),
+    ("s", "Single", "Toy.s = 'Single' (did you mean 'single'?); expected 'single' or 'double'"),
+    ("s", 3, "Toy.s = 3; expected 'single' or 'double'"),
+    ("s", ["single"], "Toy.s = ['single']; expected 'single' or 'double'"),
+    ("o", -1.0, "Toy.o = -1.0; expected > 0"),
+    ("w", math.nan, "Toy.w = nan; expected > 0 (a finite number)"),
+    ("w", 0, "Toy.w = 0; expected > 0"),
+])
+def test_messages(field, value, text):
+    with pytest.raises(ParameterError) as info:
+        Toy(**{field: value})
+    assert text in str(info.value)
+
+
+def test_accepted_values():
+    t = Toy(a=np.float32(2.0), b=0, c=-5, d=1, n=np.int32(7), s="double", o=3, w=math.inf)
+    assert (t.a, t.b, t.c, t.d, t.n, t.s, t.o, t.w) == (2.0, 0, -5, 1, 7, "double", 3, math.inf)
+    assert Toy(o=None).o is None
+
+
+def test_check_functions_return_converted_values():
+    assert V.check_number("x", np.float32(0.5), gt=0) == 0.5
+    assert type(V.check_number("x", 2, gt=0)) is float
+    assert V.check_integer("n", np.int64(4), min=0) == 4
+    assert type(V.check_integer("n", np.int64(4))) is int
+    assert V.check_choice("k", "cubic", ("cubic", "quintic")) == "cubic"
+    with pytest.raises(ParameterError, match=r"k = 'cubc' \(did you mean 'cubic'\?\)"):
+        V.check_choice("k", "cubc", ("cubic", "quintic"))
+    with pytest.raises(ParameterError, match=r"n = 4; expected an integer <= 3"):
+        V.check_integer("n", 4, max=3)
+    with pytest.raises(ParameterError, match=r"t = 2\.0; expected dt > 0 or None"):
+        V.check_number("t", 2.0, lt=1, expected="dt > 0 or None")
+    with pytest.raises(ParameterError, match=r"t = '2'; expected a number, dt > 0 or None"):
+        V.check_number("t", "2", lt=1, expected="dt > 0 or None")
+
+
+def test_one_of_refuses_bool_for_integer_choices():
+    with pytest.raises(ParameterError, match="CubicSpline.dim = True"):
+        sphkit.CubicSpline(True)
+    with pytest.raises(ParameterError, match=r"CubicSpline.dim = 4; expected 1, 2 or 3"):
+        sphkit.CubicSpline(4)
+    assert sphkit.CubicSpline(np.int64(2)).dim == 2
