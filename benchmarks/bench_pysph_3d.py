@@ -91,6 +91,7 @@ sys.path.insert(0, str(ROOT))
 from sphkit import (AdaptiveH, CubicSpline, IdealGas, Leapfrog, MonaghanViscosity,  # noqa: E402
                     Particles, Simulation)
 from sphkit.engine import set_threads  # noqa: E402
+from sphkit.ics import box_axis, cubic_lattice, inside_sphere, jitter  # noqa: E402
 from sphkit.engine import threads as engine_threads  # noqa: E402
 
 DT = 1e-4
@@ -113,11 +114,8 @@ def load() -> float | None:
 def sphere(n: int, seed: int = 7) -> np.ndarray:
     """The peer script's particles: a lattice in [-1, 1]^3 cut to r < 1, jittered."""
     side = int(round((6 * n / np.pi) ** (1 / 3)))
-    g = (np.arange(side) + 0.5) / side * 2 - 1
-    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    x = x[np.linalg.norm(x, axis=1) < 1.0]
-    rng = np.random.default_rng(seed)
-    return x + rng.normal(scale=0.05 * (2 / side), size=x.shape)
+    x = inside_sphere(cubic_lattice(box_axis(side, -1.0, 1.0), 3))
+    return jitter(x, 0.05 * (2 / side), seed)
 
 
 def make_sim(x: np.ndarray) -> Simulation:

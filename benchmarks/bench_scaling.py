@@ -50,6 +50,7 @@ sys.path.insert(0, str(ROOT))
 from sphkit import (AdaptiveH, CubicSpline, IdealGas, Leapfrog, MonaghanViscosity,  # noqa: E402
                     Particles, Simulation)
 from sphkit.gravity import DirectGravity  # noqa: E402
+from sphkit import ics  # noqa: E402
 
 SEED = 20240602
 SIZES = (1000, 10_000, 100_000, 300_000, 1_000_000)
@@ -57,13 +58,8 @@ SIZES = (1000, 10_000, 100_000, 300_000, 1_000_000)
 
 def lattice_sphere(n_target: int, seed: int = SEED) -> tuple[Particles, float]:
     """Jittered cubic lattice in the unit sphere; returns the particles and the spacing."""
-    rng = np.random.default_rng(seed)
-    a = (4.0 * np.pi / 3.0 / n_target) ** (1.0 / 3.0)
-    k = int(np.ceil(1.0 / a)) + 1
-    g = (np.arange(-k, k) + 0.5) * a
-    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    x = x[np.linalg.norm(x, axis=1) < 1.0]
-    x = x + 0.1 * a * rng.standard_normal(x.shape)
+    x, a = ics.lattice_sphere(n_target)
+    x = ics.jitter(x, 0.1 * a, seed)
     n = len(x)
     m = np.full(n, 1.0 / n)
     rho = 3.0 / (4.0 * np.pi)

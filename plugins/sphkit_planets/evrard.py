@@ -18,6 +18,7 @@ import numpy as np
 from sphkit import (AdaptiveH, CubicSpline, IdealGas, Leapfrog, MonaghanViscosity, Particles,
                     Simulation)
 from sphkit.errors import ParameterError
+from sphkit.ics import lattice_sphere, stretched_sphere
 from sphkit.scenarios import Param, Scenario
 
 __all__ = ["EvrardCollapse", "evrard_particles"]
@@ -25,16 +26,9 @@ __all__ = ["EvrardCollapse", "evrard_particles"]
 
 def evrard_particles(n_target: int, eta: float = 1.2, u0: float = 0.05) -> Particles:
     """Stretched-lattice Evrard sphere with about ``n_target`` particles (deterministic)."""
-    a = (4.0 * np.pi / 3.0 / n_target) ** (1.0 / 3.0)
-    k = int(np.ceil(1.0 / a)) + 1
-    g = (np.arange(-k, k) + 0.5) * a        # no particle at the centre
-    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    r0 = np.linalg.norm(x, axis=1)
-    x, r0 = x[r0 < 1.0], r0[r0 < 1.0]
+    x, _ = lattice_sphere(n_target)           # no particle at the centre
+    x, r = stretched_sphere(x, np.sqrt)       # M(<r) = r^2
     n = len(x)
-    rank = np.argsort(np.argsort(r0, kind="stable"), kind="stable")
-    r = np.sqrt((rank + 0.5) / n)            # M(<r) = r^2
-    x = x * (r / r0)[:, None]
     m = np.full(n, 1.0 / n)
     rho = 1.0 / (2.0 * np.pi * r)
     return Particles(x=x, v=np.zeros_like(x), m=m, u=np.full(n, u0),

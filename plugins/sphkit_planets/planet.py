@@ -57,6 +57,8 @@ from sphkit import (AdaptiveH, CubicSpline, IdealGas, Leapfrog, MonaghanViscosit
                     Polytrope, Simulation)
 from sphkit.errors import ParameterError
 from sphkit.forces import Force
+from sphkit.ics import lattice_points
+from sphkit.validators import positive
 
 __all__ = ["G_SI", "M_JUPITER", "R_JUPITER", "P_JUPITER", "polytrope_K", "central_density",
            "polytrope_density", "enclosed_mass", "radius_of_mass_fraction", "lattice_points",
@@ -133,36 +135,6 @@ def half_mass_radius(x, m, center=None) -> float:
 # ----------------------------------------------------------------------
 # placement
 # ----------------------------------------------------------------------
-def lattice_points(n: int, lattice: str = "hcp"):
-    """At least ``n`` lattice points of unit spacing nearest the origin, sorted by radius.
-
-    Returns ``(points, cell_volume)``.
-    """
-    if lattice == "hcp":
-        vcell = 1.0 / np.sqrt(2.0)           # unit nearest-neighbour distance
-    elif lattice == "cubic":
-        vcell = 1.0
-    else:
-        raise ParameterError(f"lattice = {lattice!r}; expected 'hcp' or 'cubic'")
-    r_need = (3.0 * n * vcell / (4.0 * np.pi))**(1 / 3) + 2.0
-    k = int(np.ceil(r_need / 0.8)) + 1
-    i, j, l = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), np.arange(-k, k + 1),
-                          indexing="ij")
-    i, j, l = i.ravel().astype(float), j.ravel().astype(float), l.ravel().astype(float)
-    if lattice == "hcp":
-        # ABAB stacking: layer B sits over the centroids of layer A's triangles
-        jm, lm = np.mod(j, 2), np.mod(l, 2)
-        pts = np.stack([i + 0.5 * (jm + lm), np.sqrt(3.0) / 2.0 * (j + lm / 3.0),
-                        np.sqrt(6.0) / 3.0 * l], axis=1)
-    else:
-        pts = np.stack([i, j, l], axis=1)
-    # a small offset so that no point sits exactly at the centre (and ties break)
-    pts = pts + np.array([0.137, 0.071, 0.029])
-    r = np.linalg.norm(pts, axis=1)
-    order = np.argsort(r, kind="stable")
-    return pts[order], vcell
-
-
 def _random_rotation(seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     q = rng.normal(size=4)
@@ -209,12 +181,8 @@ class RotatingDamping(Force):
     With ``omega = 0`` this is :class:`sphkit.forces.VelocityDamping`.
     """
 
-    tau: float = 1.0
+    tau: float = attrs.field(default=1.0, validator=positive)
     omega: tuple = (0.0, 0.0, 0.0)
-
-    def __attrs_post_init__(self):
-        if not self.tau > 0:
-            raise ParameterError(f"RotatingDamping.tau = {self.tau!r}; expected > 0")
 
     def acceleration(self, sim, x, v, t):
         return -(v - np.cross(np.asarray(self.omega, dtype=float), x)) / self.tau

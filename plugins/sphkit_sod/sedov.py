@@ -19,6 +19,7 @@ from sphkit import (Box, IdealGas, MonaghanViscosity, Particles, Simulation, Tim
                     get_integrator, get_kernel)
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
+from sphkit.ics import cubic_lattice, lattice_axis
 from sphkit.scenarios import Param, Scenario
 from sphkit.smoothing import AdaptiveH
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
@@ -98,8 +99,7 @@ class SedovBlast(Scenario):
     def initial_particles(self, params):
         d, n = params["dim"], params["n"]
         dx = 1.0 / n
-        axes = [(np.arange(n) + 0.5) * dx - 0.5] * d
-        x = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+        x = cubic_lattice(lattice_axis(n, dx, lo=-0.5), d)
         m = np.full(len(x), params["rho0"] * dx ** d)
         h0 = params["h_factor"] * dx
         # the energy goes to the particles within one kernel support of the centre,
