@@ -509,6 +509,42 @@ def test_parameter_file_planetary_with_G_and_extra(tmp_path):
     assert "MaterialIDs" in text
 
 
+GOLDEN = os.path.join(os.path.dirname(__file__), "data", "swift")
+
+
+@pytest.mark.parametrize("name, kwargs", [
+    ("impact.yml", dict(ics_file="impact.hdf5", units={"length": 1e8, "mass": 1e27, "time": 1.0},
+                        t_end=1e4, n_outputs=5, box_size=[100.0] * 3, eos="planetary",
+                        gamma=5 / 3, G=6.6743e-5, softening=0.1, materials=[0, 400, 402, 400],
+                        h_max=1.0, hydro="remix", run_name="sphkit planet-collision",
+                        kernel="wendland2",
+                        extra={"Scheduler": {"max_top_level_cells": 32},
+                               "SPH": {"CFL_condition": 0.1},
+                               "Statistics": {"time_first": None}})),
+    ("box.yml", dict(ics_file="box.hdf5", units={"length": 1, "mass": 1, "time": 1}, t_end=2.0,
+                     time_begin=0.5, n_outputs=3, box_size=[1.0, 2.0], eos="ideal",
+                     gamma=7 / 5, gravity=True, softening=0.05, theta=0.5, periodic=True,
+                     mesh_side_length=32, dim=2, shift=[0.5, 0, 0], dt_min=1e-9, dt_max=0.01,
+                     statistics_delta=0.05, cfl=0.1, eta=1.487)),
+])
+def test_parameter_file_text_is_pinned(tmp_path, name, kwargs):
+    """The whole text, byte for byte, as the writer gave it before it was written from
+    a table (tests/data/swift/): every section, conditional key, comment and header line."""
+    path = write_swift_parameters(tmp_path / name, **kwargs)
+    with open(os.path.join(GOLDEN, name), "rb") as f:
+        assert path.read_bytes() == f.read()
+
+
+def test_parameter_table_lists_every_section_once():
+    names = [section for section, _ in sw._PARAMETER_TABLE]
+    assert len(names) == len(set(names))
+    assert names[:2] == ["MetaData", "InternalUnitSystem"] and names[-1] == "EoS"
+    for section, rows in sw._PARAMETER_TABLE:
+        if rows is not None:
+            keys = [key for key, _, _ in rows]
+            assert len(keys) == len(set(keys)), section
+
+
 def test_parameter_file_periodic_2d_without_gravity(tmp_path):
     path = write_swift_parameters(tmp_path / "kh.yml", ics_file="kh.hdf5",
                                   units={"length": 1, "mass": 1, "time": 1}, t_end=2.0,

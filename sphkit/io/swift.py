@@ -900,13 +900,118 @@ def write_swift_parameters(path, *, ics_file, units: dict, t_end, n_outputs, box
     on the configure-time adiabatic index for ``eos="ideal"``). The header
     comment lists the ``./configure`` options and the command line.
     """
-    unit = _check_units(units)
-    dim = _check_dim(dim)
+    v = _run_values(path, ics_file=ics_file, units=units, t_end=t_end, n_outputs=n_outputs,
+                    box_size=box_size, eos=eos, gamma=gamma, G=G, eta=eta, cfl=cfl,
+                    gravity=gravity, softening=softening, theta=theta, periodic=periodic,
+                    output_basename=output_basename, time_begin=time_begin, dt_min=dt_min,
+                    dt_max=dt_max, h_max=h_max, materials=materials, kernel=kernel,
+                    hydro=hydro, dim=dim, shift=shift, statistics_delta=statistics_delta,
+                    mesh_side_length=mesh_side_length, run_name=run_name)
+    sections = _sections(v)
+    _apply_extra(sections, extra)
+    text = _render(_header(v), sections, v)
+    target = Path(path)
+    try:
+        atomic_write_text(target, text)
+    except OSError as exc:
+        raise OutputError(f"{target}: cannot write the SWIFT parameter file "
+                          f"({_reason(exc)})") from None
+    return target
+
+
+#: The parameter file as data: (section, ((key, value, comment), ...)) in the
+#: order written. ``value`` names an entry of the run's values
+#: (:func:`_run_values`); where that is None the key is left out, and a section
+#: left without keys is not written. ``comment`` is a format string over the
+#: same values. The EoS keys, one or two per material, come from
+#: :func:`_eos_entries`.
+_PARAMETER_TABLE: tuple = (
+    ("MetaData", (
+        ("run_name", "run_name", ""),)),
+    ("InternalUnitSystem", (
+        ("UnitMass_in_cgs", "unit_mass", "grams"),
+        ("UnitLength_in_cgs", "unit_length", "centimetres"),
+        ("UnitVelocity_in_cgs", "unit_velocity", "cm/s: U_L/U_t with U_t = {unit_time!r} s"),
+        ("UnitCurrent_in_cgs", "unit_current", "amperes"),
+        ("UnitTemp_in_cgs", "unit_temperature", "kelvin"))),
+    ("TimeIntegration", (
+        ("time_begin", "t0", "internal units"),
+        ("time_end", "t1", "internal units"),
+        ("dt_min", "dt_min", "SWIFT aborts below this"),
+        ("dt_max", "dt_max", ""))),
+    ("Snapshots", (
+        ("basename", "basename", ""),
+        ("time_first", "t0", ""),
+        ("delta_time", "snap_dt", "{n_outputs} intervals to time_end"))),
+    ("Statistics", (
+        ("time_first", "t0", ""),
+        ("delta_time", "stats_dt", ""))),
+    ("InitialConditions", (
+        ("file_name", "ics_file", "relative to the run directory"),
+        ("periodic", "periodic", ""),
+        ("shift", "shift", "added by SWIFT to the positions read"),
+        ("replicate", "replicate", ""))),
+    ("SPH", (
+        ("resolution_eta", "eta", "~{n_ngb:.1f} neighbours; sphkit eta = {eta_sphkit:.6g}"),
+        ("CFL_condition", "cfl", "sphkit CFL C = {cfl_sphkit:.6g}"),
+        ("h_max", "h_max", "SWIFT h convention, internal units"))),
+    ("Gravity", (
+        ("eta", "gravity_eta", "time-step pre-factor"),
+        ("MAC", "mac", ""),
+        ("theta_cr", "theta", "opening angle"),
+        ("max_physical_baryon_softening", "softening", "Plummer-equivalent, internal units"),
+        ("mesh_side_length", "mesh", ""))),
+    ("PhysicalConstants", (
+        ("G", "G", "units imply {g_units:.6g} (rel. diff {g_rel:+.2e})"),)),
+    ("EoS", None),
+)
+
+_HYDRO_SCHEMES = ("gadget2", "minimal", "pressure-entropy", "pressure-energy",
+                  "pressure-energy-monaghan", "phantom", "gizmo-mfv", "gizmo-mfm",
+                  "shadowswift", "planetary", "remix", "sphenix", "gasoline", "anarchy-pu")
+
+
+def _run_values(path, *, ics_file, units, t_end, n_outputs, box_size, eos, gamma, G, eta,
+                cfl, gravity, softening, theta, periodic, output_basename, time_begin,
+                dt_min, dt_max, h_max, materials, kernel, hydro, dim, shift,
+                statistics_delta, mesh_side_length, run_name) -> dict:
+    """The checked values of one run: what the table and the header are filled from."""
+    v: dict[str, Any] = {"path": Path(path), "unit": _check_units(units),
+                         "dim": _check_dim(dim)}
     if eos not in ("ideal", "planetary"):
         raise ParameterError(f"eos = {eos!r}{did_you_mean(eos, ('ideal', 'planetary'))}; "
                              "expected 'ideal' or 'planetary'")
-    support = _kernel_support(kernel)
-    gamma_k = swift_kernel_gamma(kernel, dim)
+    v.update(eos=eos, kernel=kernel, support=_kernel_support(kernel),
+             gamma_k=swift_kernel_gamma(kernel, v["dim"]))
+    v.update(_time_values(time_begin, t_end, n_outputs, dt_min, dt_max, statistics_delta,
+                          box_size, eta, cfl, v["dim"]))
+    v.update(_configure(eos, hydro, gamma, kernel, v["dim"]))
+    v.update(_gravity_values(v["unit"], v["box"], v["dim"], G, gravity, softening, theta,
+                             periodic, mesh_side_length))
+    v["h_max"] = None if h_max is None else _positive("h_max", h_max)
+    v["mats"] = _materials(materials, eos, v["gamma_text"])
+    unit = v["unit"]
+    v.update(run_name=None if run_name is None else str(run_name),
+             unit_mass=unit["mass"], unit_length=unit["length"],
+             unit_velocity=unit["length"] / unit["time"], unit_time=unit["time"],
+             unit_current=unit["current"], unit_temperature=unit["temperature"],
+             basename=output_basename, ics_file=os.fspath(ics_file),
+             periodic=bool(periodic), replicate=1)
+    if shift is not None:
+        sh = np.asarray(shift, dtype=np.float64).ravel()
+        if sh.shape != (3,) or not np.isfinite(sh).all():
+            raise ParameterError(f"shift = {shift!r}; expected 3 finite numbers")
+        shift = [float(s) for s in sh]
+    v["shift"] = shift
+    d, eta_f, gamma_k, support = v["dim"], v["eta"], v["gamma_k"], v["support"]
+    v["n_ngb"] = {1: 2.0, 2: math.pi, 3: 4.0 * math.pi / 3.0}[d] * (eta_f * gamma_k) ** d
+    v["eta_sphkit"] = eta_f / (support / gamma_k)
+    v["cfl_sphkit"] = 2 * support * v["cfl"]
+    return v
+
+
+def _time_values(time_begin, t_end, n_outputs, dt_min, dt_max, statistics_delta, box_size,
+                 eta, cfl, dim) -> dict:
     t0 = _finite_float("time_begin", time_begin)
     t1 = _finite_float("t_end", t_end)
     if not t1 > t0:
@@ -932,164 +1037,149 @@ def write_swift_parameters(path, *, ics_file, units: dict, t_end, n_outputs, box
                              f"{span / _MAX_NR_TIMESTEPS:.3e}")
     stats = span / 100.0 if statistics_delta is None else _positive("statistics_delta",
                                                                     statistics_delta)
-    snap_dt = span / int(n_outputs)
+    return {"t0": t0, "t1": t1, "n_outputs": int(n_outputs), "snap_dt": span / int(n_outputs),
+            "box": box, "eta": eta_f, "cfl": cfl_f, "dt_max": dtmax, "dt_min": dtmin,
+            "stats_dt": stats}
 
-    # configure options
+
+def _configure(eos, hydro, gamma, kernel, dim) -> dict:
+    """SWIFT's configure options for the scheme, the kernel and the EoS."""
     if hydro is None:
         hydro = "planetary" if eos == "planetary" else "minimal"
-    hydro_schemes = ("gadget2", "minimal", "pressure-entropy", "pressure-energy",
-                     "pressure-energy-monaghan", "phantom", "gizmo-mfv", "gizmo-mfm",
-                     "shadowswift", "planetary", "remix", "sphenix", "gasoline",
-                     "anarchy-pu")
-    if hydro not in hydro_schemes:
-        raise ParameterError(f"hydro = {hydro!r}{did_you_mean(hydro, hydro_schemes)}; "
-                             f"SWIFT's schemes: {', '.join(hydro_schemes)}")
+    if hydro not in _HYDRO_SCHEMES:
+        raise ParameterError(f"hydro = {hydro!r}{did_you_mean(hydro, _HYDRO_SCHEMES)}; "
+                             f"SWIFT's schemes: {', '.join(_HYDRO_SCHEMES)}")
     if eos == "planetary" and hydro not in ("planetary", "remix"):
         raise ParameterError(f"hydro = {hydro!r} with eos='planetary'; SWIFT's planetary "
                              "EoS goes with --with-hydro=planetary or remix")
-    gamma_text = None
-    if eos == "ideal":
-        if gamma is None:
-            raise ParameterError("gamma: required for eos='ideal' (SWIFT sets the "
-                                 "adiabatic index at configure time)")
-        gamma_text = _adiabatic_index(gamma)
-    elif gamma is not None:
-        gamma_text = _adiabatic_index(gamma)
+    if eos == "ideal" and gamma is None:
+        raise ParameterError("gamma: required for eos='ideal' (SWIFT sets the "
+                             "adiabatic index at configure time)")
+    gamma_text = None if gamma is None else _adiabatic_index(gamma)
     configure = [f"--with-hydro={hydro}", f"--with-kernel={_SWIFT_KERNEL[kernel]}",
                  "--with-equation-of-state=" + ("ideal-gas" if eos == "ideal" else "planetary")]
     if gamma_text is not None:
         configure.append(f"--with-adiabatic-index={gamma_text}")
     if dim != 3:
         configure.append(f"--with-hydro-dimension={dim}")
+    return {"hydro": hydro, "gamma_text": gamma_text, "configure": configure}
 
-    # gravity
+
+def _gravity_values(unit, box, dim, G, gravity, softening, theta, periodic,
+                    mesh_side_length) -> dict:
     g_units = G_CGS * unit["mass"] * unit["time"] ** 2 / unit["length"] ** 3
     g_value = None if G is None else _positive("G", G)
-    if gravity:
-        if softening is None:
-            raise ParameterError("softening: required with gravity=True (SWIFT's "
-                                 "Gravity:max_physical_baryon_softening, a Plummer-"
-                                 "equivalent length in internal units)")
-        soft = _positive("softening", softening)
-        if soft >= float(box[:dim].min()):
-            raise ParameterError(f"softening = {soft!r} is not smaller than the box "
-                                 f"{box[:dim].tolist()}")
-        theta_f = _positive("theta", theta)
-        if not theta_f < 1:
-            raise ParameterError(f"theta = {theta!r}; SWIFT needs theta_cr < 1")
-        if periodic:
-            mesh = 64 if mesh_side_length is None else mesh_side_length
-            if isinstance(mesh, bool) or not isinstance(mesh, (int, np.integer)) \
-                    or mesh < 12 or mesh % 2:
-                raise ParameterError(f"mesh_side_length = {mesh!r}; SWIFT needs an even "
-                                     "int >= 12")
-    if h_max is not None:
-        h_max_f = _positive("h_max", h_max)
+    out = {"g_units": g_units, "G": g_value, "gravity": gravity,
+           "g_rel": None if g_value is None else g_value / g_units - 1,
+           "gravity_eta": None, "mac": None, "theta": None, "softening": None, "mesh": None}
+    if not gravity:
+        return out
+    if softening is None:
+        raise ParameterError("softening: required with gravity=True (SWIFT's "
+                             "Gravity:max_physical_baryon_softening, a Plummer-"
+                             "equivalent length in internal units)")
+    soft = _positive("softening", softening)
+    if soft >= float(box[:dim].min()):
+        raise ParameterError(f"softening = {soft!r} is not smaller than the box "
+                             f"{box[:dim].tolist()}")
+    theta_f = _positive("theta", theta)
+    if not theta_f < 1:
+        raise ParameterError(f"theta = {theta!r}; SWIFT needs theta_cr < 1")
+    if periodic:
+        mesh = 64 if mesh_side_length is None else mesh_side_length
+        if isinstance(mesh, bool) or not isinstance(mesh, (int, np.integer)) \
+                or mesh < 12 or mesh % 2:
+            raise ParameterError(f"mesh_side_length = {mesh!r}; SWIFT needs an even "
+                                 "int >= 12")
+        out["mesh"] = int(mesh)
+    out.update(gravity_eta=0.025, mac="geometric", theta=theta_f, softening=soft)
+    return out
 
-    # planetary materials
+
+def _materials(materials, eos, gamma_text) -> list[int]:
+    """The planetary material IDs, checked against :data:`PLANETARY_MATERIALS`."""
     mats: list[int] = []
-    if materials is not None:
-        if eos != "planetary":
-            raise ParameterError("materials: only for eos='planetary'")
-        try:
-            ids_given = np.unique(np.asarray(list(np.ravel(materials)), dtype=np.float64))
-        except (TypeError, ValueError):
-            raise ParameterError(f"materials = {materials!r}; expected material IDs "
-                                 "(integers)") from None
-        for mid in ids_given.tolist():
-            if not mid.is_integer() or int(mid) not in PLANETARY_MATERIALS:
-                raise ParameterError(f"materials: unknown planetary material ID {mid:g}; "
-                                     f"SWIFT knows {sorted(PLANETARY_MATERIALS)}")
-            mats.append(int(mid))
-        if 0 in mats and gamma_text is None:
-            raise ParameterError("gamma: material 0 (ideal gas) needs the adiabatic index "
-                                 "(--with-adiabatic-index)")
+    if materials is None:
+        return mats
+    if eos != "planetary":
+        raise ParameterError("materials: only for eos='planetary'")
+    try:
+        ids_given = np.unique(np.asarray(list(np.ravel(materials)), dtype=np.float64))
+    except (TypeError, ValueError):
+        raise ParameterError(f"materials = {materials!r}; expected material IDs "
+                             "(integers)") from None
+    for mid in ids_given.tolist():
+        if not mid.is_integer() or int(mid) not in PLANETARY_MATERIALS:
+            raise ParameterError(f"materials: unknown planetary material ID {mid:g}; "
+                                 f"SWIFT knows {sorted(PLANETARY_MATERIALS)}")
+        mats.append(int(mid))
+    if 0 in mats and gamma_text is None:
+        raise ParameterError("gamma: material 0 (ideal gas) needs the adiabatic index "
+                             "(--with-adiabatic-index)")
+    return mats
 
-    # sections: name -> list of [key, value, comment]
-    sec: dict[str, list[list]] = {}
 
-    def put(section, key, value, comment=""):
-        sec.setdefault(section, []).append([key, value, comment])
+def _eos_entries(v) -> list[list]:
+    """``EoS``: a ``planetary_use_*`` flag per material, then the table files."""
+    if v["eos"] != "planetary":
+        return []
+    out = []
+    for mid in v["mats"]:
+        stem, table, name = PLANETARY_MATERIALS[mid]
+        out.append([f"planetary_use_{stem}", 1, f"material ID {mid}: {name}"])
+    for mid in v["mats"]:
+        stem, table, _ = PLANETARY_MATERIALS[mid]
+        if table is not None:
+            kind = "param" if stem.startswith("Til_custom") else "table"
+            out.append([f"planetary_{stem}_{kind}_file", f"./EoSTables/{table}", ""])
+    return out
 
-    if run_name is not None:
-        put("MetaData", "run_name", str(run_name))
-    put("InternalUnitSystem", "UnitMass_in_cgs", unit["mass"], "grams")
-    put("InternalUnitSystem", "UnitLength_in_cgs", unit["length"], "centimetres")
-    put("InternalUnitSystem", "UnitVelocity_in_cgs", unit["length"] / unit["time"],
-        f"cm/s: U_L/U_t with U_t = {unit['time']!r} s")
-    put("InternalUnitSystem", "UnitCurrent_in_cgs", unit["current"], "amperes")
-    put("InternalUnitSystem", "UnitTemp_in_cgs", unit["temperature"], "kelvin")
-    put("TimeIntegration", "time_begin", t0, "internal units")
-    put("TimeIntegration", "time_end", t1, "internal units")
-    put("TimeIntegration", "dt_min", dtmin, "SWIFT aborts below this")
-    put("TimeIntegration", "dt_max", dtmax)
-    put("Snapshots", "basename", output_basename)
-    put("Snapshots", "time_first", t0)
-    put("Snapshots", "delta_time", snap_dt, f"{int(n_outputs)} intervals to time_end")
-    put("Statistics", "time_first", t0)
-    put("Statistics", "delta_time", stats)
-    put("InitialConditions", "file_name", os.fspath(ics_file), "relative to the run directory")
-    put("InitialConditions", "periodic", bool(periodic))
-    if shift is not None:
-        sh = np.asarray(shift, dtype=np.float64).ravel()
-        if sh.shape != (3,) or not np.isfinite(sh).all():
-            raise ParameterError(f"shift = {shift!r}; expected 3 finite numbers")
-        put("InitialConditions", "shift", [float(s) for s in sh],
-            "added by SWIFT to the positions read")
-    put("InitialConditions", "replicate", 1)
-    n_ngb = {1: 2.0, 2: math.pi, 3: 4.0 * math.pi / 3.0}[dim] * (eta_f * gamma_k) ** dim
-    put("SPH", "resolution_eta", eta_f,
-        f"~{n_ngb:.1f} neighbours; sphkit eta = {eta_f / (support / gamma_k):.6g}")
-    put("SPH", "CFL_condition", cfl_f, f"sphkit CFL C = {2 * support * cfl_f:.6g}")
-    if h_max is not None:
-        put("SPH", "h_max", h_max_f, "SWIFT h convention, internal units")
-    if gravity:
-        put("Gravity", "eta", 0.025, "time-step pre-factor")
-        put("Gravity", "MAC", "geometric")
-        put("Gravity", "theta_cr", theta_f, "opening angle")
-        put("Gravity", "max_physical_baryon_softening", soft,
-            "Plummer-equivalent, internal units")
-        if periodic:
-            put("Gravity", "mesh_side_length", int(mesh))
-    if g_value is not None:
-        put("PhysicalConstants", "G", g_value,
-            f"units imply {g_units:.6g} (rel. diff {g_value / g_units - 1:+.2e})")
-    if eos == "planetary":
-        for mid in mats:
-            stem, table, name = PLANETARY_MATERIALS[mid]
-            put("EoS", f"planetary_use_{stem}", 1, f"material ID {mid}: {name}")
-        for mid in mats:
-            stem, table, _ = PLANETARY_MATERIALS[mid]
-            if table is not None:
-                kind = "param" if stem.startswith("Til_custom") else "table"
-                put("EoS", f"planetary_{stem}_{kind}_file", f"./EoSTables/{table}")
 
-    # extra: override / add / remove
-    if extra is not None:
-        if not isinstance(extra, dict):
-            raise ParameterError(f"extra = {extra!r}; expected {{section: {{key: value}}}}")
-        for section, items in extra.items():
-            if not isinstance(section, str) or not _NAME_RE.match(section):
-                raise ParameterError(f"extra: section name {section!r} is not usable")
-            if not isinstance(items, dict):
-                raise ParameterError(f"extra[{section!r}] = {items!r}; expected a dict")
-            entries = sec.setdefault(section, [])
-            for key, value in items.items():
-                if not isinstance(key, str) or not _NAME_RE.match(key):
-                    raise ParameterError(f"extra[{section!r}]: key {key!r} is not usable")
-                old = [e for e in entries if e[0] == key]
-                if value is None:
-                    for e in old:
-                        entries.remove(e)
-                elif old:
-                    old[0][1], old[0][2] = value, "set via extra"
-                else:
-                    entries.append([key, value, "set via extra"])
-            if not entries:
-                del sec[section]
+def _sections(v) -> dict[str, list[list]]:
+    """The table filled in: section -> [[key, value, comment], ...], empty ones left out."""
+    sections: dict[str, list[list]] = {}
+    for section, rows in _PARAMETER_TABLE:
+        if rows is None:
+            entries = _eos_entries(v)
+        else:
+            entries = [[key, v[name], comment.format(**v) if comment else ""]
+                       for key, name, comment in rows if v[name] is not None]
+        if entries:
+            sections[section] = entries
+    return sections
 
-    # text
-    run_flags = "--hydro" + (" --self-gravity" if gravity else "")
+
+def _apply_extra(sections, extra) -> None:
+    """``extra``: ``{section: {key: value}}`` replaces, adds or (None) removes keys."""
+    if extra is None:
+        return
+    if not isinstance(extra, dict):
+        raise ParameterError(f"extra = {extra!r}; expected {{section: {{key: value}}}}")
+    for section, items in extra.items():
+        if not isinstance(section, str) or not _NAME_RE.match(section):
+            raise ParameterError(f"extra: section name {section!r} is not usable")
+        if not isinstance(items, dict):
+            raise ParameterError(f"extra[{section!r}] = {items!r}; expected a dict")
+        entries = sections.setdefault(section, [])
+        for key, value in items.items():
+            if not isinstance(key, str) or not _NAME_RE.match(key):
+                raise ParameterError(f"extra[{section!r}]: key {key!r} is not usable")
+            old = [e for e in entries if e[0] == key]
+            if value is None:
+                for e in old:
+                    entries.remove(e)
+            elif old:
+                old[0][1], old[0][2] = value, "set via extra"
+            else:
+                entries.append([key, value, "set via extra"])
+        if not entries:
+            del sections[section]
+
+
+def _header(v) -> list[str]:
+    """The comment lines at the head of the file: configure options, units, caveats."""
+    unit, dim, kernel, gamma_k = v["unit"], v["dim"], v["kernel"], v["gamma_k"]
+    run_flags = "--hydro" + (" --self-gravity" if v["gravity"] else "")
     lines = [
         "# SWIFT parameter file written by sphkit.io.swift.write_swift_parameters.",
         f"# Keys checked against {SWIFT_VERSION_CHECKED}:",
@@ -1098,46 +1188,52 @@ def write_swift_parameters(path, *, ics_file, units: dict, t_end, n_outputs, box
         "#   SWIFT itself was not run on this file.",
         "#",
         "# Configure SWIFT with:",
-        "#   ./configure " + " ".join(configure),
+        "#   ./configure " + " ".join(v["configure"]),
         "# and run it with:",
-        f"#   ./swift {run_flags} --threads=<N> {Path(path).name}",
+        f"#   ./swift {run_flags} --threads=<N> {v['path'].name}",
         "#",
         f"# Internal units: U_L = {unit['length']!r} cm, U_M = {unit['mass']!r} g, "
         f"U_t = {unit['time']!r} s",
-        f"# G in internal units (G_cgs = {G_CGS!r} cm^3 g^-1 s^-2) = {g_units!r}",
+        f"# G in internal units (G_cgs = {G_CGS!r} cm^3 g^-1 s^-2) = {v['g_units']!r}",
     ]
-    if g_value is not None:
-        lines.append(f"#   overridden below: PhysicalConstants:G = {g_value!r}")
-    lines.append(f"# Box (internal units): {box[:dim].tolist()}"
-                 + ("; periodic" if periodic else "; non-periodic: particles that leave "
+    if v["G"] is not None:
+        lines.append(f"#   overridden below: PhysicalConstants:G = {v['G']!r}")
+    lines.append(f"# Box (internal units): {v['box'][:dim].tolist()}"
+                 + ("; periodic" if v["periodic"] else "; non-periodic: particles that leave "
                     "it are removed"))
     lines.append(f"# Kernel: sphkit {kernel!r} = SWIFT {_SWIFT_KERNEL[kernel]}, "
-                 f"kernel_gamma = {gamma_k}; h_swift = {support / gamma_k:.6g} h_sphkit")
-    if gravity:
+                 f"kernel_gamma = {gamma_k}; h_swift = {v['support'] / gamma_k:.6g} h_sphkit")
+    if v["gravity"]:
         lines.append("# Softening: SWIFT's is fixed and Plummer-equivalent; sphkit's "
                      "follows h (cubic spline,")
         lines.append("#   support 2h, i.e. ~2h/2.8 Plummer). --with-adaptive-softening="
                      "yes (wendland-C2 only) follows h.")
         if dim != 3:
             lines.append(f"# Note: SWIFT's self-gravity is 3D; check it suits a {dim}D run.")
-    if eos == "ideal":
+    if v["eos"] == "ideal":
         lines.append(f"# EoS: ideal gas; the adiabatic index is fixed at configure time: "
-                     f"--with-adiabatic-index={gamma_text}")
-    else:
-        lines.append("# EoS: planetary. Every particle needs PartType0/MaterialIDs in the "
-                     "ICs, and each")
-        lines.append("#   material ID its EoS:planetary_use_* flag below (IDs: "
-                     "sphkit.io.swift.PLANETARY_MATERIALS).")
-        if not mats:
-            lines.append("#   No material enabled: pass materials=np.unique(material_ids).")
-        if hydro == "remix":
-            lines.append("#   REMIX needs PartType0/Density in the ICs; SWIFT's docs "
-                         "recommend wendland-C2 and resolution_eta 1.487.")
-        if any(PLANETARY_MATERIALS[m][1] for m in mats):
-            lines.append("#   Tables: examples/Planetary/EoSTables/get_eos_tables.sh in "
-                         "the SWIFT sources.")
-    lines.append("")
-    for section, entries in sec.items():
+                     f"--with-adiabatic-index={v['gamma_text']}")
+        return lines
+    mats = v["mats"]
+    lines.append("# EoS: planetary. Every particle needs PartType0/MaterialIDs in the "
+                 "ICs, and each")
+    lines.append("#   material ID its EoS:planetary_use_* flag below (IDs: "
+                 "sphkit.io.swift.PLANETARY_MATERIALS).")
+    if not mats:
+        lines.append("#   No material enabled: pass materials=np.unique(material_ids).")
+    if v["hydro"] == "remix":
+        lines.append("#   REMIX needs PartType0/Density in the ICs; SWIFT's docs "
+                     "recommend wendland-C2 and resolution_eta 1.487.")
+    if any(PLANETARY_MATERIALS[m][1] for m in mats):
+        lines.append("#   Tables: examples/Planetary/EoSTables/get_eos_tables.sh in "
+                     "the SWIFT sources.")
+    return lines
+
+
+def _render(lines, sections, v) -> str:
+    """The file's text: header, sections, SWIFT's line-length limit checked."""
+    lines = [*lines, ""]
+    for section, entries in sections.items():
         lines.append(f"{section}:")
         for key, value, comment in entries:
             text = f"  {key}: {_yaml_value(f'{section}:{key}', value)}"
@@ -1145,9 +1241,10 @@ def write_swift_parameters(path, *, ics_file, units: dict, t_end, n_outputs, box
                 text = f"{text:<44} # {comment}"
             lines.append(text)
         lines.append("")
-    if eos == "ideal" and "EoS" not in sec:
+    if v["eos"] == "ideal" and "EoS" not in sections:
         lines += ["# EoS: no section needed for the ideal gas; configure SWIFT with",
-                  f"#   --with-equation-of-state=ideal-gas --with-adiabatic-index={gamma_text}",
+                  f"#   --with-equation-of-state=ideal-gas "
+                  f"--with-adiabatic-index={v['gamma_text']}",
                   ""]
     for i, line in enumerate(lines):
         if len(line) > _MAX_LINE:
@@ -1156,14 +1253,7 @@ def write_swift_parameters(path, *, ics_file, units: dict, t_end, n_outputs, box
             else:
                 raise ParameterError(f"parameter line {line[:40]!r}... is {len(line)} "
                                      f"characters; SWIFT's parser reads at most {_MAX_LINE}")
-    text = "\n".join(lines).rstrip("\n") + "\n"
-    target = Path(path)
-    try:
-        atomic_write_text(target, text)
-    except OSError as exc:
-        raise OutputError(f"{target}: cannot write the SWIFT parameter file "
-                          f"({_reason(exc)})") from None
-    return target
+    return "\n".join(lines).rstrip("\n") + "\n"
 
 
 # ----------------------------------------------------------------------------------------
