@@ -2,12 +2,12 @@
 
 The compiled engine and the tree sort the particles along a space-filling
 curve and bring their results back to the caller's order, several times a
-step. numpy's fancy indexing of an (N, 3) array costs 24 ms at N = 2 x 10^5
-for a gather (``x[order]``) and 15 ms for a scatter (``out[order] = a``) on
-this project's 2-core VM, with a collision's real order (random orders cost
-more): its row-by-row path reads scattered rows and stalls on each cache miss.
-The loops here do one pass that reads in order and writes rows to their
-places, where the stores do not stall: 1.7-2.4 ms for the same arrays. A
+step. numpy's fancy indexing of an (N, 3) array, a gather (``x[order]``)
+or a scatter (``out[order] = a``), reads scattered rows in its row-by-row
+path and stalls on each cache miss. The loops here do one pass that reads
+in order and writes rows to their places, where the stores do not stall:
+about ten times faster at N = 2 x 10^5 with a collision's real order
+(benchmarks/README.md, "Timings formerly in docstrings"). A
 gather by ``order`` is the scatter by its inverse, which the caller keeps
 with the order (:func:`inverse`). The copies are exact, so results are the
 same to the bit.

@@ -23,11 +23,10 @@ chunk, and the other thread would wait.
 
 Why not numba's ``parallel=True`` (``prange``): compiling a parallel loop
 costs several times more than compiling the same loop serially, and the
-compile is paid on the first run after installing. Measured on this
-project's 2-core VM with the tree walk, cold cache: 42 s as a ``prange``
-loop against 5.5 s with ``nogil`` and this pool, at the same speed
-afterwards (1.67 against 1.56 s for 10^5 particles) and with bit-identical
-results.
+compile is paid on the first run after installing. Timed with the tree
+walk from a cold cache (benchmarks/README.md, "Timings formerly in
+docstrings"): several times the compile of ``nogil`` and this pool, at
+the same speed afterwards and with bit-identical results.
 
 The thread count: :func:`set_threads` (``sphkit.set_threads``), else the
 environment variable ``SPHKIT_THREADS``, else every core this process may

@@ -45,10 +45,11 @@ from ..validators import check_number
 __all__ = ["CompiledEngine", "set_threads", "threads", "available", "COMPILED_ABOVE"]
 
 #: ``engine="auto"`` compiles from this many particles up, per dimension. Below
-#: it, importing numba and loading the cached loops (about 0.5 s; a first,
-#: cold compile about 10 s) costs more than the loops save in a typical run:
-#: the numpy path takes ~1 ms per 1D step at 400 particles, while a 3D step
-#: at 600 particles costs ~30 ms there against ~1 ms compiled.
+#: it, importing numba and loading the cached loops (a first, cold compile
+#: far more) costs more than the loops save in a typical run: a small 1D
+#: step is cheap on the numpy path, while a 3D step of a few hundred
+#: particles costs many times more there than compiled (figures in
+#: benchmarks/README.md, "Timings formerly in docstrings").
 COMPILED_ABOVE = {1: 1000, 2: 200, 3: 200}
 
 #: scenes whose neighbour lists hold fewer entries than this run the loops on one

@@ -22,10 +22,9 @@ The adaptive density pass and the force pass gather each particle's
 partners once into contiguous rows (distances and masses; for the forces
 the partners' rows of a per-particle table, :func:`pair_factors`), and then
 sum over them in loops without branches -- every pair term is evaluated
-and selected by its support test -- which the compiler vectorises. On the
-default collision's 1200 particles, 2 threads, measured in turns: density
-6.5 -> 1.2-1.5 ms per step, forces 4.7 -> 2.2-2.8 ms; a 10^5 hydro step
-0.37-0.49 -> 0.22-0.23 s (benchmarks/README.md). The gathers keep only
+and selected by its support test -- which the compiler vectorises
+(timed in turns against the loops before; benchmarks/README.md, "Timings
+formerly in docstrings"). The gathers keep only
 the partners whose terms can be nonzero (the force pass those within the
 pair's reach, the density pass those within the list's own radius): the
 lists also hold the skin and, for the density, the pairs listed for the
@@ -47,9 +46,8 @@ bit-identical for any thread count, and between machines with the same
 instruction set; on a CPU with another vector width or without FMA they
 agree to round-off, as the gravity loops already did. Sums in one fixed
 order without fast-math (four interleaved partial sums) would give the
-same bits everywhere, but cost 30 % of the 10^5 hydro step on this
-project's machine (0.27-0.30 against 0.20-0.23 s, measured in turns), so
-the engine does not use them.
+same bits everywhere, but cost a large share of the 10^5 hydro step
+(timed in turns; benchmarks/README.md), so the engine does not use them.
 
 The formulas are those of :mod:`sphkit.hydro` (the numpy reference) and
 :class:`sphkit.smoothing.AdaptiveH`; see their docstrings.

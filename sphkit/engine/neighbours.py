@@ -19,12 +19,10 @@ Method
    and each keeps from it the leaves that pass its own test
    (:func:`_leaf_candidates`), which are exactly those, in the same
    order, that a walk of its own would find. One leaf walking alone took a
-   third of the search's time at 2 x 10^5 particles; build_lists on one
-   thread, the walk per leaf against per 16 leaves, interleaved in one
-   process: 4.46 -> 3.69 ms (median of 150) on the default collision's state
-   at t = 25 and 1092 -> 853 ms (median of 6) on a 2 x 10^5 collision's
-   state; on two threads 4.65 -> 4.40 ms and 816 -> 618 ms (groups of 4 and
-   8 leaves and of 32 were close behind or between). Each of its particles then
+   third of the search's time at 2 x 10^5 particles; walking per 16 leaves
+   is faster on one thread and on two (groups of 4, 8 and 32 leaves were
+   close behind or between; timings in benchmarks/README.md, "Timings
+   formerly in docstrings"). Each of its particles then
    tests the particles of those leaves and keeps ``j`` when
    :math:`r_{ij} < \max(R_i, R_j)`, the symmetric criterion that lets
    either particle of a pair see the other (grad-h schemes need it; the
@@ -41,20 +39,17 @@ Method
    particle's lower list in front, so that every row ascends, as the
    general loop's rows do. It tests more particles than a per-particle
    cut by leaf boxes would (1442 against 518 per particle for a 10^5
-   lattice sphere, before the halving), each for less. On the default
-   collision's state at t = 25 (1200 particles, about 1150 candidates per
-   particle, 192 entries) the halving took the search from 6.9-7.4 to
-   4.2-5.6 ms on one thread and from 4.0-4.5 to 3.3-4.7 ms on two. The
+   lattice sphere, before the halving), each for less, and the halving
+   makes the search faster on one thread and on two (timed on the default
+   collision's state; benchmarks/README.md). The
    transposition runs in one chunk of particles per thread (at most
    four, each holding a count per particle): each chunk
    counts its entries in every later row (:func:`_lower_counts`), a serial
    prefix over rows and chunks gives each chunk where its entries start
    (:func:`_lower_starts`), and each chunk writes them (:func:`_merge`);
-   the lists do not depend on the chunks. On that state it took 1.1 ms
-   serially (0.35 counting, 0.75 merging); threaded, ``build_lists`` on two
-   threads went from a median of 4.67 to 4.22 ms (200 calls each,
-   interleaved), and from 954 to 860 ms on a 2 x 10^5 collision's state
-   (8 calls each). Periodic boxes and 1D/2D
+   the lists do not depend on the chunks (threading it makes
+   ``build_lists`` faster on two threads; benchmarks/README.md). Periodic
+   boxes and 1D/2D
    use the general loop, which tests every pair from both sides; both
    give the same lists, in the same order.
 

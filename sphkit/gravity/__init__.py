@@ -141,14 +141,9 @@ class Gravity(abc.ABC):
 #: (the threaded direct sum, each pair once over block tiles, against the
 #: threaded group-walk tree at theta = 0.6, n = 1 polytrope, 2-core machine;
 #: ``python benchmarks/bench_gravity.py --sizes 1000 2000 3000 5000 10000``,
-#: 2026-12-17, a slow hour): 8.4 against 12.2 ms at N = 1000, 16.3 against
-#: 17.1 ms at 2000, 50 against 47 ms at 3000, 299 against 111 ms at 10^4;
-#: the script's fitted equal cost N ~ 2180 (its run of the previous sum,
-#: which took every pair from both sides, fitted ~1890 against that run's
-#: tree times). With the far shares of the near-field split (2026-12-17,
-#: 03:05) the full sum costs ~10 % more, and the same script fitted ~1880
-#: against ~2170 for the code before it in the next turn; in a simulation
-#: both solvers sum the far field only.
+#: which fits the N of equal cost; the figures are in benchmarks/README.md,
+#: "Timings formerly in docstrings"). In a simulation both solvers sum the
+#: far field only.
 DIRECT_BELOW = 2000
 
 

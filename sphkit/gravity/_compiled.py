@@ -112,8 +112,8 @@ def _table(xs, ms, hs):
 def _tile_size(n):
     """Particles per block of the direct sum, a function of N alone (the block
     sums' order must not depend on the thread count): 256 (a tile's data stays
-    in L1 and its rows are long enough to vectorise well: 3.8 against 5.3 ns
-    per pair with 64, measured at N = 1200), fewer for small N (N / 6, at
+    in L1 and its rows are long enough to vectorise well: faster per pair
+    than 64, timed at N = 1200, benchmarks/README.md), fewer for small N (N / 6, at
     least 64: 6 blocks, 21 tiles, to share among threads from N = 384 up),
     and more for large N, so that the partial sums ``P`` hold at most 32
     blocks (1 kB per particle)."""

@@ -89,9 +89,9 @@ class DirectGravity(Gravity):
     sum in a threaded numba loop over tiles of particle blocks, each pair
     evaluated once and its force added to one particle and subtracted from
     the other: momentum and angular momentum are conserved to round-off,
-    and results do not depend on the thread count. About 4-6 ns per pair on
-    one core of this project's 2-core machine, 8-12 ns where a sixth of the
-    pairs are softened (the default collision late in the run).
+    and results do not depend on the thread count (its cost per pair, with
+    and without softened pairs: benchmarks/README.md, "Timings formerly in
+    docstrings").
     ``engine="numpy"`` is the chunked
     array version below, the reference.
 
@@ -99,9 +99,9 @@ class DirectGravity(Gravity):
     (3D, adaptive h) the softened pairs, those within 2 max(h_i, h_j), are
     summed by the engine over its neighbour lists, and this solver is asked
     for the far field alone (``far_only=True``; see
-    :func:`sphkit.gravity.splits_near_field`): on the default collision's
-    state at t = 25, 3.1-3.7 ms instead of 7.5-7.9 ms per call (2 threads,
-    medians of 15), while the engine's force pass grows by 0.3-2.2 ms.
+    :func:`sphkit.gravity.splits_near_field`), which costs less per call than
+    the full sum while the engine's force pass grows by less than that
+    (timed on the default collision; benchmarks/README.md).
 
     Parameters
     ----------

@@ -170,8 +170,9 @@ def pair_gravity_select(r2, hi, ihi, hj, ihj):
     Newtonian beyond 2 max(h_i, h_j), else the mean of the two particles'
     softened kernels (symmetric in i, j). Free of branches: every piece is
     evaluated and one selected, so that loops over many softened pairs (the
-    direct sum's, the tree's, the engine's near field) vectorise; for a 10^5
-    tree walk 0.56 s against 0.90 s with a branch per pair, measured. Exactly
+    direct sum's, the tree's, the engine's near field) vectorise, which is
+    faster than a branch per pair (timed on a 10^5 tree walk; see
+    benchmarks/README.md, "Timings formerly in docstrings"). Exactly
     Newtonian beyond 2 max(h_i, h_j) (the mean of two equal values is that
     value). Scalars; the compiled loops' form.
     """

@@ -77,8 +77,8 @@ worst (the same in cgs units); on a 2 x 10^5 collision's state by 3.6e-6
 at worst (where the terms cancel) and 9e-8 median, against the
 expansion's own 1.5e-3 (99th percentile); on a clump 1e-4 outside a
 sparse group's box 7.9e-7 (9.4e-5 before such nodes were kept in double
-precision). It takes 17 % less time per call at 2 x 10^5 (medians of 7
-calls, in turns with double precision; 2 threads). Without quadrupoles
+precision). It takes less time per call than double precision (timed in
+turns at 2 x 10^5 particles; benchmarks/README.md). Without quadrupoles
 (``quadrupole=False``) every accepted node joins the double-precision
 Newtonian list and the precision setting changes nothing. A node of one
 particle is not a multipole: it is summed as the exact Newtonian pair.
@@ -337,8 +337,8 @@ def _walk(xs, hs, tab, links, node, gbox, group_size, use_quad, stack_size, cap,
     ``eps (1 + 2 / sqrt(near2))``. Every particle of the group then sums
     the lists, in list order; of the softened candidates, the entries
     beyond 2 max(h_i, h_j) of that particle are summed as Newtonian in a
-    vectorised loop, the rest gathered and softened (13 % less time at N = 10^5 than softening every entry,
-    measured one after the other, 0.81 against 0.93 s).
+    vectorised loop, the rest gathered and softened (less time than
+    softening every entry; timed at N = 10^5, benchmarks/README.md).
     A list that fills up is summed and emptied, and the walk goes on.
 
     Adds to ``acc`` (N, 3) and ``pot`` (N,) (per unit G, in sorted order) for
@@ -625,16 +625,12 @@ class TreeGravity(Gravity):
 
     Start-up cost: numba is imported and the kernels compiled on the first
     call, not at construction (constructing only checks that numba is
-    installed). Measured in a fresh interpreter (benchmarks/bench_startup.py;
-    2-core x86-64 VM, numba 0.68.1, numpy 2.4.6, Python 3.11): with an empty
-    numba cache (the first run after installing or editing this file) 12 s
-    of compiling (2026-12-16 evening, the VM about 2x slower than on a quiet
-    morning), most of it the walk; with the cache filled (every later
-    process) 0.07 s to load the kernels once numba is imported. :meth:`compile` pays it ahead of
-    time. Per evaluation afterwards (wall, both cores, polytrope planet,
-    theta = 0.6; ``benchmarks/bench_gravity.py``, 2026-12-17): 3.9 ms at
-    N = 10^3, 0.045 s at 10^4, 0.52 s at 10^5; the cold compile then took
-    8.8 s.
+    installed). With an empty numba cache (the first run after installing
+    or editing this file) that is seconds of compiling, most of it the walk;
+    with the cache filled (every later process) only the load of the
+    kernels. :meth:`compile` pays it ahead of time. Measured in a fresh
+    interpreter by ``benchmarks/bench_startup.py``, per evaluation by
+    ``benchmarks/bench_gravity.py``; the figures are in benchmarks/README.md.
 
     Momentum is conserved only to the force error (multipole forces are not
     pairwise antisymmetric); use the direct sum where round-off
@@ -668,8 +664,8 @@ class TreeGravity(Gravity):
         Single precision bounds the rounding at 9 eps (5.4e-7) of each
         multipole term; measured, it changed a particle's force by up to
         3.6e-6 of itself (where terms cancel; 1e-7 typical), against the
-        expansion's own 1.5e-3 (99th percentile), for 17 % less time per
-        call at 2 x 10^5 particles (module docstring). Choose ``"double"``
+        expansion's own 1.5e-3 (99th percentile), for less time per call
+        (module docstring). Choose ``"double"``
         to compare with the direct sum beyond that, e.g. at theta -> 0.
         With ``quadrupole=False`` it changes nothing (monopoles are
         summed as double-precision Newtonian terms).
