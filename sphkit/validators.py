@@ -33,7 +33,7 @@ from .errors import ParameterError, did_you_mean
 
 __all__ = ["is_number", "is_integer", "check_number", "check_integer", "check_choice",
            "number", "positive", "non_negative", "finite", "greater_than", "in_range",
-           "integer", "one_of", "optional", "where"]
+           "integer", "one_of", "optional", "boolean", "where"]
 
 
 def where(instance, attribute) -> str:
@@ -160,6 +160,12 @@ def one_of(choices: Iterable) -> Callable:
     def check(instance, attribute, value):
         check_choice(where(instance, attribute), value, choices)
     return check
+
+
+def boolean(instance, attribute, value):
+    """Validator: True or False (a numpy bool too); not 0, 1 or a string."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ParameterError(f"{where(instance, attribute)} = {value!r}; expected True or False")
 
 
 def optional(validator: Callable) -> Callable:

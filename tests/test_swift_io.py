@@ -535,6 +535,16 @@ def test_parameter_file_text_is_pinned(tmp_path, name, kwargs):
         assert path.read_bytes() == f.read()
 
 
+@pytest.mark.parametrize("key, value", [("eta", "1.2"), ("eta", True), ("t_end", "1"),
+                                        ("theta", "0.5"), ("G", "1")])
+def test_parameter_file_refuses_strings_and_bools_as_numbers(tmp_path, key, value):
+    kw = dict(ics_file="ics.hdf5", units={"length": 1.0, "mass": 1.0, "time": 1.0}, t_end=1.0,
+              n_outputs=2, box_size=1.0, eos="ideal", gamma=5 / 3, softening=0.01)
+    with pytest.raises(ParameterError, match=fr"^{key} = {re.escape(repr(value))}; expected"):
+        write_swift_parameters(tmp_path / "p.yml", **{**kw, key: value})
+    assert os.listdir(tmp_path) == []
+
+
 def test_parameter_table_lists_every_section_once():
     names = [section for section, _ in sw._PARAMETER_TABLE]
     assert len(names) == len(set(names))

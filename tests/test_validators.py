@@ -85,6 +85,23 @@ def cases():
     return out
 
 
+def bool_cases():
+    for cls in component_classes():
+        for f in attrs.fields(cls):
+            if f.init and str(f.type) == "bool":
+                for value in ("no", 1, None):
+                    yield pytest.param(cls, f.name, value, id=f"{cls.__name__}.{f.name}-{value!r}")
+
+
+@pytest.mark.parametrize("cls, field, value", list(bool_cases()))
+def test_boolean_fields_refuse_non_booleans(cls, field, value):
+    with pytest.raises(ParameterError, match=fr"{cls.__name__}\.{field} = {value!r}; "
+                                             "expected True or False"):
+        cls(**{**REQUIRED.get(cls.__name__, {}), field: value})
+    assert getattr(cls(**{**REQUIRED.get(cls.__name__, {}), field: np.bool_(False)}), field) \
+        == False  # noqa: E712
+
+
 def test_the_walk_finds_the_components():
     names = {c.__name__ for c in component_classes()}
     assert {"IdealGas", "Tait", "CubicSpline", "WendlandC4", "MonaghanViscosity",

@@ -123,7 +123,7 @@ import numpy as np
 
 from .._permute import gather, inverse, scatter
 from .._threads import run
-from ..validators import number, one_of
+from ..validators import boolean, number, one_of
 from . import Gravity, _positive_int
 from .direct import _check_inputs
 
@@ -679,7 +679,7 @@ class TreeGravity(Gravity):
 
     theta: float = attrs.field(default=0.6, validator=_check_theta)
     leaf_size: int = attrs.field(default=16, validator=_positive_int)
-    quadrupole: bool = attrs.field(default=True, converter=bool)
+    quadrupole: bool = attrs.field(default=True, validator=boolean)
     group_size: int = attrs.field(default=16, validator=_positive_int)
     multipole_precision: str = attrs.field(default="single", validator=_check_precision)
 

@@ -51,6 +51,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from ..errors import OutputError, ParameterError, did_you_mean, format_indices
+from ..validators import check_number
 from .atomic import atomic_path, atomic_write_text
 
 __all__ = ["write_swift_ics", "write_swift_parameters", "read_swift_snapshot",
@@ -289,13 +290,7 @@ def _check_units(units) -> dict[str, float]:
 
 
 def _finite_float(name: str, value) -> float:
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        f = math.nan
-    if not math.isfinite(f):
-        raise ParameterError(f"{name} = {value!r}; expected a finite number")
-    return f
+    return check_number(name, value)  # a str or a bool is not a number
 
 
 def _positive(name: str, value) -> float:
