@@ -213,3 +213,17 @@ def test_one_of_refuses_bool_for_integer_choices():
     with pytest.raises(ParameterError, match=r"CubicSpline.dim = 4; expected 1, 2 or 3"):
         sphkit.CubicSpline(4)
     assert sphkit.CubicSpline(np.int64(2)).dim == 2
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"leaf_size": 2.5}, r"CompiledEngine: leaf_size = 2\.5; expected an integer >= 1"),
+    ({"skin": "0.1"}, r"CompiledEngine: skin = '0\.1'; expected a number, in \[0, 10\)"),
+    ({"skin": 10.0}, r"CompiledEngine: skin = 10\.0; expected in \[0, 10\)"),
+])
+def test_compiled_engine_arguments(kwargs, match):
+    from sphkit.engine import CompiledEngine, available
+    if not available():
+        pytest.skip("numba is not installed")
+    with pytest.raises(ParameterError, match=match):
+        CompiledEngine(sphkit.CubicSpline(3), sphkit.MonaghanViscosity(), sphkit.AdaptiveH(),
+                       **kwargs)

@@ -40,7 +40,7 @@ from .. import _threads
 from .._permute import gather, inverse, scatter
 from .._threads import run, set_threads
 from ..errors import ParameterError
-from ..validators import check_number
+from ..validators import check_integer, check_number
 
 __all__ = ["CompiledEngine", "set_threads", "threads", "available", "COMPILED_ABOVE"]
 
@@ -123,7 +123,7 @@ class CompiledEngine:
         self.skin = check_number("CompiledEngine: skin", skin, ge=0.0, lt=10.0,
                                  expected="in [0, 10) (the lists' extra radius, as a "
                                  "fraction of the kernel's reach)")
-        self.leaf_size = int(leaf_size)
+        self.leaf_size = check_integer("CompiledEngine: leaf_size", leaf_size, min=1)
         self.n_threads = _threads.threads()
         self.mod = codegen.generate(kernel, viscosity)
         from . import neighbours
