@@ -27,13 +27,14 @@ from __future__ import annotations
 import numbers
 from typing import Callable, Iterable
 
+import attrs
 import numpy as np
 
 from .errors import ParameterError, did_you_mean
 
 __all__ = ["is_number", "is_integer", "check_number", "check_integer", "check_choice",
            "number", "positive", "non_negative", "finite", "greater_than", "in_range",
-           "integer", "one_of", "optional", "boolean", "where"]
+           "integer", "one_of", "optional", "boolean", "to_float", "where"]
 
 
 def where(instance, attribute) -> str:
@@ -166,6 +167,18 @@ def boolean(instance, attribute, value):
     """Validator: True or False (a numpy bool too); not 0, 1 or a string."""
     if not isinstance(value, (bool, np.bool_)):
         raise ParameterError(f"{where(instance, attribute)} = {value!r}; expected True or False")
+
+
+def to_float(*, finite: bool = True):
+    """Converter: a number as a float, or a ParameterError naming ``Class.field``.
+
+    For fields stored as floats whatever number was given (a cache key, say),
+    where ``converter=float`` would take ``"1.2"`` or ``True`` and raise a
+    raw ValueError on ``"abc"``.
+    """
+    def convert(value, self_, field):
+        return check_number(f"{type(self_).__name__}.{field.name}", value, finite=finite)
+    return attrs.Converter(convert, takes_self=True, takes_field=True)
 
 
 def optional(validator: Callable) -> Callable:

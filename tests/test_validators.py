@@ -29,6 +29,7 @@ from sphkit.viscosity import Viscosity
 import sphkit.gravity.tree  # noqa: F401  (defines TreeGravity)
 import sphkit_planets  # noqa: F401  (the plugins' components: RotatingDamping, ...)
 import sphkit_sod  # noqa: F401
+from sphkit_planets.cache import PlanetSpec
 
 ROLES = (Kernel, EquationOfState, Viscosity, SmoothingLength, Integrator, Constraint,
          Gravity, Force, Boundary)
@@ -37,7 +38,7 @@ ROLES = (Kernel, EquationOfState, Viscosity, SmoothingLength, Integrator, Constr
 REQUIRED = {"OpenEnds": {"lo": 0.0, "hi": 1.0}, "Approach": {"bodies": [0, 1]},
             "ConstantAcceleration": {"g": (0.0, -1.0)}}
 #: fields for which a negative number is a valid value
-NEGATIVE_OK = {"OpenEnds.lo", "OpenEnds.work_rate", "OpenEnds.hi"}
+NEGATIVE_OK = {"OpenEnds.lo", "OpenEnds.work_rate", "OpenEnds.hi", "PlanetSpec.omega"}
 #: fields whose bounds are set by the smoothing-parameter bounds (issue 22, section 4),
 #: not by these shared validators yet
 PENDING = {"AdaptiveH.h_min", "AdaptiveH.h_max", "AdaptiveH.slack"}
@@ -50,7 +51,7 @@ def _subclasses(cls):
 
 
 def component_classes():
-    found = {c for role in ROLES for c in _subclasses(role)} | {TimestepPolicy}
+    found = {c for role in ROLES for c in _subclasses(role)} | {TimestepPolicy, PlanetSpec}
     return sorted((c for c in found if attrs.has(c) and not inspect.isabstract(c)
                    and c.__module__.split(".")[0] in ("sphkit", "sphkit_sod", "sphkit_planets")),
                   key=lambda c: (c.__module__, c.__name__))

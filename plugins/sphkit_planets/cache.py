@@ -25,7 +25,7 @@ import numpy as np
 
 from sphkit import Particles
 from sphkit.errors import ParameterError
-from sphkit.validators import integer, positive
+from sphkit.validators import check_number, integer, non_negative, positive, to_float
 
 from .planet import place_particles, polytrope_K, relax
 
@@ -69,15 +69,15 @@ class PlanetSpec:
     """
 
     n: int = attrs.field(default=600, validator=integer(min=8))
-    omega: float = attrs.field(default=0.0, converter=lambda w: float(f"{float(w):.10g}"))
+    omega: float = attrs.field(default=0.0, converter=lambda w: float(f"{check_number('PlanetSpec.omega', w):.10g}"))
     lattice: str = "hcp"
     seed: int = attrs.field(default=0, validator=integer(min=0))
-    eta: float = attrs.field(default=1.2, converter=float, validator=positive)
-    tau: float = attrs.field(default=0.3, converter=float, validator=positive)
-    tol: float = attrs.field(default=0.01, converter=float, validator=positive)
-    creep_tol: float = attrs.field(default=1e-3, converter=float, validator=positive)
-    t_min: float = attrs.field(default=2.0, converter=float)
-    t_max: float = attrs.field(default=30.0, converter=float, validator=positive)
+    eta: float = attrs.field(default=1.2, converter=to_float(), validator=positive)
+    tau: float = attrs.field(default=0.3, converter=to_float(), validator=positive)
+    tol: float = attrs.field(default=0.01, converter=to_float(), validator=positive)
+    creep_tol: float = attrs.field(default=1e-3, converter=to_float(), validator=positive)
+    t_min: float = attrs.field(default=2.0, converter=to_float(), validator=non_negative)
+    t_max: float = attrs.field(default=30.0, converter=to_float(), validator=positive)
 
     def __attrs_post_init__(self):
         if self.lattice not in ("hcp", "cubic"):
