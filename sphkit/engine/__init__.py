@@ -40,14 +40,16 @@ from .. import _threads
 from .._permute import gather, inverse, scatter
 from .._threads import run, set_threads
 from ..errors import ParameterError
+from ..validators import check_integer, check_number
 
 __all__ = ["CompiledEngine", "set_threads", "threads", "available", "COMPILED_ABOVE"]
 
 #: ``engine="auto"`` compiles from this many particles up, per dimension. Below
-#: it, importing numba and loading the cached loops (about 0.5 s; a first,
-#: cold compile about 10 s) costs more than the loops save in a typical run:
-#: the numpy path takes ~1 ms per 1D step at 400 particles, while a 3D step
-#: at 600 particles costs ~30 ms there against ~1 ms compiled.
+#: it, importing numba and loading the cached loops (a first, cold compile
+#: far more) costs more than the loops save in a typical run: a small 1D
+#: step is cheap on the numpy path, while a 3D step of a few hundred
+#: particles costs many times more there than compiled (figures in
+#: benchmarks/README.md, "Timings formerly in docstrings").
 COMPILED_ABOVE = {1: 1000, 2: 200, 3: 200}
 
 #: scenes whose neighbour lists hold fewer entries than this run the loops on one
@@ -118,12 +120,10 @@ class CompiledEngine:
             raise codegen.NotCompilable("numba is not installed")
         self.kernel, self.viscosity, self.smoothing, self.box = kernel, viscosity, smoothing, box
         self.adaptive = type(smoothing) is AdaptiveH
-        self.skin = float(skin)
-        if not 0.0 <= self.skin < 10.0:       # (False for NaN)
-            raise ParameterError(f"CompiledEngine: skin = {skin!r}; expected a number in "
-                                 "[0, 10) (the lists' extra radius, as a fraction of the "
-                                 "kernel's reach)")
-        self.leaf_size = int(leaf_size)
+        self.skin = check_number("CompiledEngine: skin", skin, ge=0.0, lt=10.0,
+                                 expected="in [0, 10) (the lists' extra radius, as a "
+                                 "fraction of the kernel's reach)")
+        self.leaf_size = check_integer("CompiledEngine: leaf_size", leaf_size, min=1)
         self.n_threads = _threads.threads()
         self.mod = codegen.generate(kernel, viscosity)
         from . import neighbours

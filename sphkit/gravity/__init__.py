@@ -60,6 +60,7 @@ import numpy as np
 
 from ..fields import FieldOwner
 from ..errors import ParameterError, did_you_mean
+from ..validators import integer, positive
 from .softening import softened_force, softened_potential, softening_gradh
 
 __all__ = ["Gravity", "DirectGravity", "softened_force", "softened_potential",
@@ -69,15 +70,7 @@ __all__ = ["Gravity", "DirectGravity", "softened_force", "softened_potential",
 GRAVITY_METHODS = ("auto", "direct", "tree")
 
 
-def _positive(instance, attribute, value):
-    if not value > 0:
-        raise ParameterError(f"{type(instance).__name__}.{attribute.name} = {value!r}; expected > 0")
-
-
-def _positive_int(instance, attribute, value):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ParameterError(
-            f"{type(instance).__name__}.{attribute.name} = {value!r}; expected an integer >= 1")
+_positive_int = integer(min=1)
 
 
 @attrs.define
@@ -98,7 +91,7 @@ class Gravity(FieldOwner, abc.ABC):
         6.674e-11 in SI).
     """
 
-    G: float = attrs.field(default=1.0, validator=_positive)
+    G: float = attrs.field(default=1.0, validator=positive)
 
     @abc.abstractmethod
     def accelerations(self, x: np.ndarray, m: np.ndarray, h: np.ndarray
@@ -149,14 +142,9 @@ class Gravity(FieldOwner, abc.ABC):
 #: (the threaded direct sum, each pair once over block tiles, against the
 #: threaded group-walk tree at theta = 0.6, n = 1 polytrope, 2-core machine;
 #: ``python benchmarks/bench_gravity.py --sizes 1000 2000 3000 5000 10000``,
-#: 2026-12-17, a slow hour): 8.4 against 12.2 ms at N = 1000, 16.3 against
-#: 17.1 ms at 2000, 50 against 47 ms at 3000, 299 against 111 ms at 10^4;
-#: the script's fitted equal cost N ~ 2180 (its run of the previous sum,
-#: which took every pair from both sides, fitted ~1890 against that run's
-#: tree times). With the far shares of the near-field split (2026-12-17,
-#: 03:05) the full sum costs ~10 % more, and the same script fitted ~1880
-#: against ~2170 for the code before it in the next turn; in a simulation
-#: both solvers sum the far field only.
+#: which fits the N of equal cost; the figures are in benchmarks/README.md,
+#: "Timings formerly in docstrings"). In a simulation both solvers sum the
+#: far field only.
 DIRECT_BELOW = 2000
 
 
