@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import copy
 import json
+import weakref
 from pathlib import Path
 
 import attrs
@@ -49,11 +50,19 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["Checkpoint", "capture", "write", "save", "load", "FORMAT"]
+__all__ = ["Checkpoint", "capture", "write", "save", "load", "stamp", "FORMAT"]
 
 #: format version of the file
 FORMAT = 2
 _STATE = ("x", "v", "u", "rho")
+#: simulation -> its run's provenance (:func:`sphkit.runner.provenance`)
+_PROVENANCE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def stamp(sim, provenance: dict) -> None:
+    """Record ``provenance`` (the run's parameters, components and their hash) in every
+    checkpoint of ``sim`` (meta key ``provenance``); ``sphkit resume`` compares it."""
+    _PROVENANCE[sim] = provenance
 
 
 def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool = False):
@@ -76,6 +85,7 @@ def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool =
                    for k in ("conserved", "errors", "energy_drift", "momentum_drift",
                              "angular_momentum_drift")},
         "checks": [{"name": c.name, "state": copy.deepcopy(c.state())} for c in sim.checks],
+        "provenance": _PROVENANCE.get(sim),
     }
     arrays = {k: np.array(getattr(p, k)) for k in _STATE}
     arrays["h"] = np.array(h_pre)

@@ -41,7 +41,11 @@ class Param:
     def convert(self, name: str, value):
         kind = type(self.default)
         try:
-            if isinstance(value, str) and kind is not str:
+            if kind in (int, float) and isinstance(value, bool):
+                raise TypeError(value)        # True is no particle count
+            if kind is int:
+                value = _integer(value)
+            elif isinstance(value, str) and kind is not str:
                 if kind is bool:
                     low = value.strip().lower()
                     if low not in ("true", "false", "1", "0", "yes", "no"):
@@ -57,8 +61,9 @@ class Param:
                     kind is float and isinstance(value, (int, float))):
                 value = kind(value)
         except (TypeError, ValueError):
-            raise ParameterError(f"parameter {name!r} = {value!r}: expected a value of type "
-                                 f"{kind.__name__} (default {self.default!r})") from None
+            what = "an integer" if kind is int else f"a value of type {kind.__name__}"
+            raise ParameterError(f"parameter {name!r} = {value!r}: expected {what} "
+                                 f"(default {self.default!r})") from None
         if isinstance(value, float) and not value == value or value in (float("inf"),
                                                                         float("-inf")):
             raise ParameterError(f"parameter {name!r} = {value!r}: expected a finite number "
@@ -68,6 +73,24 @@ class Param:
                                  f"{did_you_mean(value, self.choices)}; expected one of "
                                  f"{', '.join(map(str, self.choices))}")
         return value
+
+
+def _integer(value) -> int:
+    """An integer parameter's value: an int, or a float or text holding a whole number
+    (``"320"``, ``320.0``); ``320.5`` raises ValueError instead of becoming 320."""
+    import numbers
+
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, str):
+        text = value.strip()
+        try:
+            return int(text)
+        except ValueError:
+            value = float(text)
+    if isinstance(value, numbers.Real) and float(value).is_integer():
+        return int(value)
+    raise ValueError(value)
 
 
 def _auto(text: str):
@@ -108,6 +131,10 @@ class Scenario(abc.ABC):
                                      f"{did_you_mean(key, self.params)}; known: "
                                      f"{', '.join(self.params)}")
             values[key] = self.params[key].convert(key, value)
+        n_out = values.get("n_outputs")
+        if isinstance(n_out, int) and n_out < 1:   # the default output_times' count
+            raise ParameterError(f"parameter 'n_outputs' = {n_out!r}: expected an integer "
+                                 ">= 1 (the output times, t_end the last)")
         self.check(values)
         return values
 
@@ -148,6 +175,15 @@ class Scenario(abc.ABC):
         """Numbers a study collects from a finished run in ``directory`` besides the
         report's (e.g. a collision's remnant mass). Default: none."""
         return {}
+
+    def study_result_names(self) -> tuple | None:
+        """The keys :meth:`study_results` returns, when known before any run (a study
+        checks ``--metric`` against them first). Default: ``()`` when
+        :meth:`study_results` is not overridden, else ``None`` (not declared; a
+        study then checks against its first finished case)."""
+        if type(self).study_results is Scenario.study_results:
+            return ()
+        return None
 
     def figures(self, recorder, params: dict, directory) -> list:
         """Write the scenario's figures from a :class:`~sphkit.observers.Recorder`;

@@ -3,7 +3,7 @@
 ``sphkit study NAME --vary KEY=V1,V2,... [--vary ...] [--zip KEY=...] [--set ...]``
 or :func:`study` runs every combination of the values (the product of the
 ``--vary`` keys; the ``--zip`` keys change together, as one more factor),
-each case an ordinary run (:func:`sphkit.cli.run_scenario`) with its
+each case an ordinary run (:func:`sphkit.runner.run_scenario`) with its
 outputs in its own folder ``OUT/cases/KEY``, and collects per case
 
 * the run's verdict and failed checks, steps, wall time (``RunReport``'s,
@@ -41,7 +41,7 @@ from pathlib import Path
 
 from .errors import ParameterError, SphkitError
 
-__all__ = ["study", "plan", "run_case", "StudyResult", "fit_exponent", "pareto_front",
+__all__ = ["study", "plan", "run_study_case", "StudyResult", "fit_exponent", "pareto_front",
            "METRICS"]
 
 #: metrics a study can plot: a final L1 error field, or a drift
@@ -77,6 +77,10 @@ def plan(name, vary=None, zip=None, sets=None):
     both = set(vary) & set(zipped)
     if both:
         raise ParameterError(f"{', '.join(sorted(both))}: given to both --vary and --zip")
+    fixed = set(sets) & (set(vary) | set(zipped))
+    if fixed:
+        raise ParameterError(f"{', '.join(sorted(fixed))}: given to --set and to --vary or "
+                             "--zip; a key is either common to every case or varied")
     if not vary and not zipped:
         raise ParameterError("a study needs at least one --vary or --zip KEY=V1,V2,...")
     lengths = {k: len(v) for k, v in zipped.items()}
@@ -110,7 +114,7 @@ def case_key(name, params) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
-def run_case(task: dict) -> dict:
+def run_study_case(task: dict) -> dict:
     """Run one case (``repeat`` times) and write its ``case.json``; return the record.
 
     ``task``: ``scenario``, ``overrides``, ``varied``, ``key``, ``dir``,
@@ -118,8 +122,8 @@ def run_case(task: dict) -> dict:
     (a local process or a Dask worker); a run that stops with an error is
     recorded with status ``failed``, not raised.
     """
-    from .cli import run_scenario
     from .io.atomic import write_json
+    from .runner import run_scenario
     from .scenarios import get_scenario
 
     out = Path(task["dir"])
@@ -136,11 +140,8 @@ def run_case(task: dict) -> dict:
             threads = max(1, _cores() // max(1, get_worker().state.nthreads))
         except (ImportError, ValueError, AttributeError):
             threads = 1
-    # the study (which holds its folder's lock) gives a case to one task at a time:
-    # a lock left in the case folder is a dead earlier attempt's (a worker killed on
-    # another host cannot be told from a live one, so it is not asked)
-    from .io.outdir import LOCK_NAME
-    (out / LOCK_NAME).unlink(missing_ok=True)
+    # a lock left in the case folder is taken over only from a process that is gone
+    # (OutputDir); one held by a live process, or from another host, fails the case
     walls, cpus, report, error = [], [], None, None
     for rep in range(int(task.get("repeat", 1))):
         cpu0 = time.process_time()
@@ -225,10 +226,12 @@ def study(name, vary=None, zip=None, sets=None, repeat: int = 1, out=None, jobs=
         file system they share with this process to keep the snapshots.
     """
     from .io.outdir import OutputDir
+    from .runner import stop_on_signals
 
     if not (isinstance(repeat, int) and repeat >= 1):
         raise ParameterError(f"repeat = {repeat!r}; expected an integer >= 1")
     cases = plan(name, vary, zip, sets)
+    _check_metric_known(metric, name)
     root = Path(out) if out else Path("sphkit-output") / f"study-{name}"
     cores = _cores()
     with OutputDir(root) as od:   # its cases live in cases/, which it never clears
@@ -252,12 +255,17 @@ def study(name, vary=None, zip=None, sets=None, repeat: int = 1, out=None, jobs=
         for t in todo:
             t["threads"] = threads
         done = len(records)
-        for rec in runner:
-            _write_case(rec)
-            records[rec["key"]] = rec
-            done += 1
-            if progress is not None:
-                progress(rec, done, len(cases))
+        try:
+            with stop_on_signals():       # SIGTERM/SIGHUP as Ctrl-C: the workers stop
+                for rec in runner:
+                    _write_case(rec)
+                    records[rec["key"]] = rec
+                    done += 1
+                    _check_metric_found(metric, rec)
+                    if progress is not None:
+                        progress(rec, done, len(cases))
+        finally:
+            runner.close()
         ordered = [records[key] for *_, key in cases]
         result = StudyResult(name, ordered, root, metric=metric, spec={
             "scenario": name, "vary": {k: _values(v) for k, v in (vary or {}).items()},
@@ -267,6 +275,38 @@ def study(name, vary=None, zip=None, sets=None, repeat: int = 1, out=None, jobs=
         result.write()
         od.record(*(root / f for f in ("study.json", "study.csv", "study.png")))
     return result
+
+
+def _check_metric_known(metric, name) -> None:
+    """Before any case runs: a metric that is neither one of :data:`METRICS` nor a
+    result the scenario declares (:meth:`Scenario.study_result_names`) is refused."""
+    from .errors import did_you_mean
+    from .scenarios import get_scenario
+
+    if metric is None or metric in METRICS:
+        return
+    names = get_scenario(name).study_result_names()
+    if names is None:
+        return       # not declared: checked against the first finished case
+    known = set(METRICS) | set(names)
+    if metric not in known:
+        raise ParameterError(f"--metric {metric!r} is not known for scenario {name!r}"
+                             f"{did_you_mean(metric, known)}; expected one of "
+                             f"{', '.join(sorted(known))}")
+
+
+def _check_metric_found(metric, rec) -> None:
+    """After a case: a scenario result metric the case did not produce stops the study."""
+    from .errors import did_you_mean
+
+    if metric is None or metric in METRICS or rec.get("status") == "failed":
+        return
+    results = rec.get("results") or {}
+    if metric not in results:
+        known = set(METRICS) | set(results)
+        raise ParameterError(f"--metric {metric!r}: the scenario's cases give no such result"
+                             f"{did_you_mean(metric, known)}; expected one of "
+                             f"{', '.join(sorted(known))} (stopped after the first case)")
 
 
 def _write_case(rec):
@@ -288,7 +328,7 @@ def _execute_dask(todo, address):
     except (OSError, TimeoutError) as exc:
         raise ParameterError(f"--scheduler {address}: cannot connect ({exc})") from None
     with client:
-        futures = [client.submit(run_case, t, key=f"sphkit-case-{t['key']}", pure=False)
+        futures = [client.submit(run_study_case, t, key=f"sphkit-case-{t['key']}", pure=False)
                    for t in todo]
         try:
             for f in as_completed(futures):
@@ -309,21 +349,38 @@ def _execute(todo, jobs):
     """Run the tasks, yielding each record as it finishes (in-process for one job)."""
     if jobs == 1:
         for t in todo:
-            yield run_case(t)
+            yield run_study_case(t)
         return
     import concurrent.futures as cf
     import multiprocessing as mp
 
     # spawn: a fresh interpreter per worker (numba's threads do not survive a fork)
-    with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(run_case, t) for t in todo]
-        try:
-            for f in cf.as_completed(futures):
-                yield f.result()
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
+    pool = cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"))
+    futures = [pool.submit(run_study_case, t) for t in todo]
+    try:
+        for f in cf.as_completed(futures):
+            yield f.result()
+    except BaseException:   # Ctrl-C, SIGTERM, a failed case: the workers stop too
+        _stop_workers(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop_workers(pool) -> None:
+    """Cancel what has not started and send SIGTERM to the running workers: each one's
+    run stops as on Ctrl-C (a checkpoint, ``interrupted``, its lock released)."""
+    # ProcessPoolExecutor keeps its workers in _processes (pid -> Process); Python 3.14
+    # has terminate_workers() for this
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.join(timeout=30)
+        if p.is_alive():      # pragma: no cover - a worker stuck outside Python
+            p.kill()
+            p.join(timeout=5)
 
 
 # ----------------------------------------------------------------------

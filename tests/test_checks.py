@@ -191,13 +191,13 @@ def test_setup_validation(overrides, match):
 
 
 # ----------------------------------------------------------------------
-# the command line: exit code 2 for suspect
+# the command line: exit code 3 for suspect
 # ----------------------------------------------------------------------
 def test_cli_exit_codes_for_suspect(tmp_path):
     cmd = [sys.executable, "-m", "sphkit.cli", "run", "sod", "--set", "n_left=160",
            "--set", "integrator=euler", "--no-figures", "--no-progress"]
     proc = subprocess.run(cmd + ["--out", str(tmp_path / "a")], capture_output=True, text=True)
-    assert proc.returncode == 2, proc.stderr
+    assert proc.returncode == 3, proc.stderr
     assert "status: suspect (energy)" in proc.stdout and "FAIL  energy" in proc.stdout
     assert "verdict suspect" in proc.stderr
     proc = subprocess.run(cmd + ["--out", str(tmp_path / "b"), "--allow-suspect"],

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from sphkit import get_scenario
-from sphkit.cli import run_scenario
+from sphkit.runner import run_scenario
 from sphkit.io.vtu import PVDCollection
 
 

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from sphkit.cli import run_scenario
+from sphkit.runner import run_scenario
 from sphkit.errors import OutputError
 from sphkit.io.outdir import LOCK_NAME, MANIFEST_NAME, OutputDir
 
