@@ -101,8 +101,10 @@ def _read_run_json(path):
     try:
         run = json.loads(path.read_text())
         return run["scenario"], dict(run["parameters"]), run
+    except UnicodeDecodeError:
+        raise ParameterError(f"--from {path}: a binary file, not a run.json (JSON text)"
+                             ) from None
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
-        # ValueError: UnicodeDecodeError too (a binary file given as run.json)
         raise ParameterError(f"--from {path}: not a readable run.json "
                              f"({type(exc).__name__}: {exc})") from None
 

@@ -300,7 +300,10 @@ def _read_json(path: Path, what: str) -> dict:
     ParameterError saying ``what``."""
     try:
         obj = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:   # UnicodeDecodeError (a binary file) too
+    except UnicodeDecodeError:
+        raise ParameterError(f"{path.parent}: {what} ({path} is a binary file, not JSON "
+                             "text)") from None
+    except (OSError, ValueError) as exc:
         raise ParameterError(f"{path.parent}: {what} ({type(exc).__name__}: {exc})"
                              ) from None
     if not isinstance(obj, dict):

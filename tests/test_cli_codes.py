@@ -137,3 +137,26 @@ def test_study_api_refuses_set_and_vary_on_one_key():
 
     with pytest.raises(ParameterError, match="n_left: given to --set and to --vary"):
         plan("sod", vary={"n_left": "40,80"}, sets={"n_left": 60})
+
+
+# ---------------------------------------------------------------- a binary file as a table
+BINARY = bytes(range(256)) * 8
+
+
+@pytest.mark.parametrize("make, args, match", [
+    (lambda d: (d / "run.json").write_bytes(BINARY), ["run", "--from", "{d}/run.json"],
+     r"--from .*run.json: a binary file, not a run.json"),
+    (lambda d: [(d / "run.json").write_bytes(BINARY), (d / ".sphkit-files.json").write_text(
+        '{"files": []}')], ["resume", "{d}"], r"no readable run.json to resume from \(.*"
+                                              r"run.json is a binary file, not JSON text\)"),
+    (lambda d: (d / "run.json").write_bytes(BINARY), ["report", "{d}"],
+     r"no readable run.json \(.*is a binary file"),
+    (lambda d: (d / "run.json").write_text("[1, 2]"), ["report", "{d}"],
+     r"run.json: no readable run.json \(a JSON list, not an object\)"),
+])
+def test_a_binary_file_given_as_a_table_is_named(tmp_path, capsys, make, args, match):
+    make(tmp_path)
+    assert main([a.format(d=tmp_path) for a in args]) == 1
+    err = capsys.readouterr().err
+    assert re.search(match, err), err
+    assert "Traceback" not in err

@@ -690,3 +690,63 @@ def test_missing_h5py_is_a_parameter_error(monkeypatch, tmp_path):
     with pytest.raises(ParameterError, match=r"pip install 'sphkit\[swift\]'"):
         write_swift_ics(tmp_path / "a.hdf5", kw.pop("x"), **kw)
     assert sw.G_CGS == 6.67430e-8
+
+
+# ----------------------------------------------------------------------------------------
+# malformed files: a named OutputError, never a traceback
+def _set_attr(name, value):
+    def change(f):
+        f["Header"].attrs[name] = value
+    return change
+
+
+def _replace(name, value):
+    def change(f):
+        del f["PartType0"][name]
+        f["PartType0"][name] = value
+    return change
+
+
+def _delete(name):
+    def change(f):
+        del f["PartType0"][name]
+    return change
+
+
+def _group(name):
+    def change(f):
+        del f["PartType0"][name]
+        f["PartType0"].create_group(name)
+    return change
+
+
+@pytest.mark.parametrize("change, pattern", [
+    (_set_attr("BoxSize", "wide"), r"Header attribute 'BoxSize' = .*expected numbers"),
+    (_set_attr("BoxSize", [1.0, 2.0]), r"'BoxSize' = \[1.0, 2.0\]; expected 1 or 3 finite"),
+    (_set_attr("Dimension", 7), r"'Dimension' = 7.0; expected 1, 2 or 3"),
+    (_set_attr("Time", "soon"), r"attribute 'Time' = .*expected a number"),
+    (_set_attr("Time", np.zeros(0)), r"attribute 'Time' = .*expected a number"),
+    (_set_attr("Shift", [1.0]), r"'Shift' = \[1.0\]; expected 3 finite"),
+    (_replace("Coordinates", np.zeros((8, 2))),
+     r"PartType0/Coordinates has shape \(8, 2\); expected \(N, 3\)"),
+    (_replace("Coordinates", np.zeros((6, 4))),          # 24 numbers: not 8 particles
+     r"PartType0/Coordinates has shape \(6, 4\); expected \(N, 3\)"),
+    (_replace("Masses", np.ones(7)), r"PartType0/Masses has 7 particles; "
+                                     r"PartType0/Coordinates has 8"),
+    (_replace("SmoothingLength", np.ones((8, 1))),
+     r"PartType0/SmoothingLength has shape \(8, 1\); expected \(N,\)"),
+    (_replace("ParticleIDs", np.linspace(1, 8, 8)),
+     r"PartType0/ParticleIDs has dtype float64; expected integers"),
+    (_replace("InternalEnergy", np.array([b"a"] * 8)),
+     r"PartType0/InternalEnergy has dtype \|S1; expected numbers"),
+    (_delete("ParticleIDs"), r"PartType0 has no ParticleIDs dataset"),
+    (_group("Masses"), r"PartType0/Masses is a group; expected a dataset"),
+])
+@pytest.mark.parametrize("reader", ["h5py", "auto"])
+def test_malformed_files_name_what_is_wrong(tmp_path, change, pattern, reader):
+    path = write_swift_ics(tmp_path / "ics.hdf5", **base())
+    with h5py.File(path, "a") as f:
+        change(f)
+    with pytest.raises(OutputError) as e:
+        read_swift_snapshot(path, reader=reader)
+    assert str(path) in str(e.value) and re.search(pattern, str(e.value)), str(e.value)

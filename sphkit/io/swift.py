@@ -1176,10 +1176,33 @@ def _first(group_names: Iterable[str], aliases: tuple[str, ...]) -> str | None:
     return None
 
 
+class _Malformed(ValueError):
+    """A SWIFT file's attribute or dataset that is there but cannot be used."""
+
+
 def _attr_float(attrs, key, default=None):
     if key not in attrs:
         return default
-    return float(np.ravel(attrs[key])[0])
+    try:
+        value = float(np.ravel(attrs[key])[0])
+    except (TypeError, ValueError, IndexError):
+        raise _Malformed(f"attribute {key!r} = {attrs[key]!r}; expected a number") from None
+    if not np.isfinite(value):
+        raise _Malformed(f"attribute {key!r} = {value!r}; expected a finite number")
+    return value
+
+
+def _attr_floats(attrs, key, sizes, where="Header"):
+    """A numeric attribute of one of ``sizes`` elements, as a float64 vector."""
+    try:
+        value = np.ravel(np.asarray(attrs[key], dtype=np.float64))
+    except (TypeError, ValueError):
+        raise _Malformed(f"{where} attribute {key!r} = {attrs[key]!r}; expected numbers"
+                         ) from None
+    if value.size not in sizes or not np.all(np.isfinite(value)):
+        raise _Malformed(f"{where} attribute {key!r} = {value.tolist()!r}; expected "
+                         f"{' or '.join(map(str, sizes))} finite numbers")
+    return value
 
 
 def _attr_str(attrs, key):
@@ -1187,8 +1210,8 @@ def _attr_str(attrs, key):
         return None
     value = attrs[key]
     if isinstance(value, np.ndarray):
-        value = value.ravel()[0]
-    return value.decode("utf-8") if isinstance(value, bytes) else str(value)
+        value = value.ravel()[0] if value.size else ""
+    return value.decode("utf-8", "replace") if isinstance(value, bytes) else str(value)
 
 
 def _read_meta(f, path: Path) -> dict[str, Any]:
@@ -1204,22 +1227,24 @@ def _read_meta(f, path: Path) -> dict[str, Any]:
         if meta["fields"][key] is None:
             raise OutputError(f"{path}: PartType0 has no {'/'.join(_ALIASES[key])} "
                               f"dataset; found {sorted(names)}")
-    meta["box"] = np.ravel(np.asarray(hdr["BoxSize"], dtype=np.float64)) \
-        if "BoxSize" in hdr else None
+    meta["box"] = _attr_floats(hdr, "BoxSize", (1, 3)) if "BoxSize" in hdr else None
     if meta["box"] is not None and meta["box"].size == 1:
         meta["box"] = np.full(3, float(meta["box"][0]))
     meta["time"] = _attr_float(hdr, "Time")
-    meta["dim"] = int(_attr_float(hdr, "Dimension", 3))
+    dim = _attr_float(hdr, "Dimension", 3)
+    if dim not in (1, 2, 3):
+        raise _Malformed(f"Header attribute 'Dimension' = {dim!r}; expected 1, 2 or 3")
+    meta["dim"] = int(dim)
     meta["units"] = None
     if "Units" in f:
         ua = f["Units"].attrs
-        meta["units"] = {key: float(np.ravel(ua[attr])[0])
+        meta["units"] = {key: _attr_float(ua, attr)
                          for attr, key in _UNIT_ATTRS.items() if attr in ua}
     length = (meta["units"] or {}).get("length")
     # SWIFT's own InitialConditions:shift (Header/Shift, in internal units)
     swift_shift = np.zeros(3)
     if "Shift" in hdr:
-        swift_shift = np.ravel(np.asarray(hdr["Shift"], dtype=np.float64))[:3]
+        swift_shift = _attr_floats(hdr, "Shift", (3,))
         internal = f["InternalCodeUnits"].attrs if "InternalCodeUnits" in f else None
         l_int = _attr_float(internal, "Unit length in cgs (U_L)") if internal is not None \
             else None
@@ -1229,9 +1254,9 @@ def _read_meta(f, path: Path) -> dict[str, Any]:
     ic = f["ICs_parameters"].attrs if "ICs_parameters" in f else {}
     sph_shift = None
     if "sphkit_shift" in hdr:
-        sph_shift = np.ravel(np.asarray(hdr["sphkit_shift"], dtype=np.float64))[:3]
+        sph_shift = _attr_floats(hdr, "sphkit_shift", (3,))
     elif "sphkit_shift" in ic:
-        sph_shift = np.ravel(np.asarray(ic["sphkit_shift"], dtype=np.float64))[:3]
+        sph_shift = _attr_floats(ic, "sphkit_shift", (3,), "ICs_parameters")
         l_ic = _attr_float(ic, "sphkit_unit_length_in_cgs")
         if l_ic and length:
             sph_shift = sph_shift * (l_ic / length)
@@ -1246,9 +1271,39 @@ def _read_meta(f, path: Path) -> dict[str, Any]:
 
 
 def _read_h5py(f, meta) -> dict[str, np.ndarray]:
+    h5py = _import_h5py()
     g = f["PartType0"]
-    return {key: np.asarray(g[name][()]) for key, name in meta["fields"].items()
-            if name is not None}
+    out = {}
+    for key, name in meta["fields"].items():
+        if name is None:
+            continue
+        if not isinstance(g[name], h5py.Dataset):       # a group where a dataset belongs
+            raise _Malformed(f"PartType0/{name} is a group; expected a dataset")
+        out[key] = np.asarray(g[name][()])
+    return out
+
+
+def _check_raw(raw: dict, meta) -> None:
+    """The datasets' shapes: (N, 3) for the vectors, (N,) for the rest, one N for all,
+    numbers (integers for the ids); else a _Malformed naming the dataset."""
+    n = None
+    for key, arr in raw.items():
+        name = f"PartType0/{meta['fields'][key]}"
+        want = "(N, 3)" if key in ("x", "v") else "(N,)"
+        ok = arr.ndim == 2 and arr.shape[1] == 3 if key in ("x", "v") else arr.ndim == 1
+        if not ok:
+            raise _Malformed(f"{name} has shape {arr.shape}; expected {want}")
+        kind = "iu" if key in ("ids", "material_ids") else "iuf"
+        if arr.dtype.kind not in kind:
+            raise _Malformed(f"{name} has dtype {arr.dtype}; expected "
+                             f"{'integers' if kind == 'iu' else 'numbers'}")
+        if n is None:
+            n = arr.shape[0]
+        elif arr.shape[0] != n:
+            raise _Malformed(f"{name} has {arr.shape[0]} particles; "
+                             f"PartType0/{meta['fields']['x']} has {n}")
+    if "ids" not in raw:
+        raise _Malformed("PartType0 has no ParticleIDs dataset")
 
 
 def _read_swiftsimio(swiftsimio, path: Path, meta) -> dict[str, np.ndarray]:
@@ -1332,6 +1387,8 @@ def read_swift_snapshot(path, *, reader="auto", kernel=None) -> dict:
         with h5py.File(target, "r") as f:
             meta = _read_meta(f, target)
             raw = _read_h5py(f, meta) if reader == "h5py" else None
+    except _Malformed as exc:
+        raise OutputError(f"{target}: not a SWIFT file sphkit can read: {exc}") from None
     except OSError as exc:
         raise OutputError(f"{target}: cannot read it as HDF5 ({_reason(exc)})") from None
     used = "h5py"
@@ -1346,8 +1403,10 @@ def read_swift_snapshot(path, *, reader="auto", kernel=None) -> dict:
         if swiftsimio is not None:
             try:
                 raw = _read_swiftsimio(swiftsimio, target, meta)
+                _check_raw(raw, meta)
                 used = "swiftsimio"
             except Exception as exc:  # noqa: BLE001 - swiftsimio raises many kinds
+                raw = None
                 if reader == "swiftsimio":
                     raise OutputError(f"{target}: swiftsimio cannot load it "
                                       f"({type(exc).__name__}: {exc})") from None
@@ -1357,17 +1416,24 @@ def read_swift_snapshot(path, *, reader="auto", kernel=None) -> dict:
             try:
                 with h5py.File(target, "r") as f:
                     raw = _read_h5py(f, meta)
+            except _Malformed as exc:
+                raise OutputError(f"{target}: not a SWIFT file sphkit can read: {exc}"
+                                  ) from None
             except OSError as exc:
                 raise OutputError(f"{target}: cannot read it ({_reason(exc)})") from None
+    try:
+        _check_raw(raw, meta)
+    except _Malformed as exc:
+        raise OutputError(f"{target}: not a SWIFT file sphkit can read: {exc}") from None
 
     out: dict[str, Any] = {}
-    x = np.array(raw["x"], dtype=np.float64).reshape(-1, 3)
+    x = np.array(raw["x"], dtype=np.float64)
     shift = meta["sphkit_shift"] + meta["swift_shift"]
     if np.any(shift != 0):
         x -= shift
         notes.append(f"positions shifted back by {shift.tolist()}")
     out["x"] = x
-    out["v"] = np.array(raw["v"], dtype=np.float64).reshape(-1, 3)
+    out["v"] = np.array(raw["v"], dtype=np.float64)
     out["m"] = np.array(raw["m"], dtype=np.float64)
     h = np.array(raw["h"], dtype=np.float64)
     support = meta["ic_support"]
