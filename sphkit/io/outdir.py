@@ -1,6 +1,6 @@
 """A run's output directory: locked while a run uses it, never mixing two runs.
 
-:class:`OutputDir` is what ``sphkit run`` (:func:`sphkit.cli.run_scenario`)
+:class:`OutputDir` is what ``sphkit run`` (:func:`sphkit.runner.run_scenario`)
 writes into:
 
 * **a lock** -- ``.sphkit.lock`` created exclusively (``O_CREAT | O_EXCL``)

@@ -1324,6 +1324,56 @@ def _read_swiftsimio(swiftsimio, path: Path, meta) -> dict[str, np.ndarray]:
     return out
 
 
+def _read_raw(h5py, target: Path, reader: str):
+    """The file's metadata and gas datasets, checked: ``(meta, raw, reader used, notes)``;
+    a file that is not HDF5, not SWIFT's or malformed raises OutputError naming it."""
+    notes: list[str] = []
+    try:
+        with h5py.File(target, "r") as f:
+            meta = _read_meta(f, target)
+            raw = _read_h5py(f, meta) if reader == "h5py" else None
+    except _Malformed as exc:
+        raise OutputError(f"{target}: not a SWIFT file sphkit can read: {exc}") from None
+    except OSError as exc:
+        raise OutputError(f"{target}: cannot read it as HDF5 ({_reason(exc)})") from None
+    used = "h5py"
+    if reader != "h5py":
+        try:
+            swiftsimio = _import_swiftsimio()
+        except ParameterError:
+            if reader == "swiftsimio":
+                raise
+            swiftsimio = None
+            notes.append("swiftsimio is not installed: read with h5py")
+        if swiftsimio is not None:
+            try:
+                raw = _read_swiftsimio(swiftsimio, target, meta)
+                _check_raw(raw, meta)
+                used = "swiftsimio"
+            except Exception as exc:  # noqa: BLE001 - swiftsimio raises many kinds
+                raw = None
+                if reader == "swiftsimio":
+                    raise OutputError(f"{target}: swiftsimio cannot load it "
+                                      f"({type(exc).__name__}: {exc})") from None
+                notes.append(f"swiftsimio cannot load it ({type(exc).__name__}: {exc}); "
+                             "read with h5py")
+        if raw is None:
+            try:
+                with h5py.File(target, "r") as f:
+                    raw = _read_h5py(f, meta)
+            except _Malformed as exc:
+                raise OutputError(f"{target}: not a SWIFT file sphkit can read: {exc}"
+                                  ) from None
+            except OSError as exc:
+                raise OutputError(f"{target}: cannot read it ({_reason(exc)})") from None
+    try:
+        _check_raw(raw, meta)
+    except _Malformed as exc:
+        raise OutputError(f"{target}: not a SWIFT file sphkit can read: {exc}") from None
+
+    return meta, raw, used, notes
+
+
 def read_swift_snapshot(path, *, reader="auto", kernel=None) -> dict:
     r"""Read the gas of a SWIFT snapshot or IC file into plain numpy arrays.
 
@@ -1382,49 +1432,7 @@ def read_swift_snapshot(path, *, reader="auto", kernel=None) -> dict:
     h5py = _import_h5py()
     if not target.is_file():
         raise OutputError(f"{target}: no such file")
-    notes: list[str] = []
-    try:
-        with h5py.File(target, "r") as f:
-            meta = _read_meta(f, target)
-            raw = _read_h5py(f, meta) if reader == "h5py" else None
-    except _Malformed as exc:
-        raise OutputError(f"{target}: not a SWIFT file sphkit can read: {exc}") from None
-    except OSError as exc:
-        raise OutputError(f"{target}: cannot read it as HDF5 ({_reason(exc)})") from None
-    used = "h5py"
-    if reader != "h5py":
-        try:
-            swiftsimio = _import_swiftsimio()
-        except ParameterError:
-            if reader == "swiftsimio":
-                raise
-            swiftsimio = None
-            notes.append("swiftsimio is not installed: read with h5py")
-        if swiftsimio is not None:
-            try:
-                raw = _read_swiftsimio(swiftsimio, target, meta)
-                _check_raw(raw, meta)
-                used = "swiftsimio"
-            except Exception as exc:  # noqa: BLE001 - swiftsimio raises many kinds
-                raw = None
-                if reader == "swiftsimio":
-                    raise OutputError(f"{target}: swiftsimio cannot load it "
-                                      f"({type(exc).__name__}: {exc})") from None
-                notes.append(f"swiftsimio cannot load it ({type(exc).__name__}: {exc}); "
-                             "read with h5py")
-        if raw is None:
-            try:
-                with h5py.File(target, "r") as f:
-                    raw = _read_h5py(f, meta)
-            except _Malformed as exc:
-                raise OutputError(f"{target}: not a SWIFT file sphkit can read: {exc}"
-                                  ) from None
-            except OSError as exc:
-                raise OutputError(f"{target}: cannot read it ({_reason(exc)})") from None
-    try:
-        _check_raw(raw, meta)
-    except _Malformed as exc:
-        raise OutputError(f"{target}: not a SWIFT file sphkit can read: {exc}") from None
+    meta, raw, used, notes = _read_raw(h5py, target, reader)
 
     out: dict[str, Any] = {}
     x = np.array(raw["x"], dtype=np.float64)
