@@ -35,9 +35,11 @@ EXIT_CODES = {
                 "says failed), sphkit check with a case not as expected",
     EXIT_USAGE: "usage error: unknown option, missing or malformed argument",
     EXIT_SUSPECT: "suspect: the run finished but a check failed (report.json names it)",
-    128 + signal.SIGINT: "interrupted by Ctrl-C (SIGINT); 129 SIGHUP, 143 SIGTERM "
-                         "(128 + the signal): checkpoint written, report.json says "
-                         "interrupted, continue with sphkit resume",
+    # 128 + the signal's number (POSIX: SIGINT 2, SIGHUP 1, SIGTERM 15)
+    130: "interrupted by Ctrl-C (SIGINT): checkpoint written, report.json says "
+         "interrupted, continue with sphkit resume",
+    129: "stopped by SIGHUP, as Ctrl-C",
+    143: "stopped by SIGTERM (a batch scheduler), as Ctrl-C",
 }
 
 

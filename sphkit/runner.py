@@ -86,11 +86,16 @@ def provenance(name, params, components) -> dict:
 
     ``sha256`` is the hash of the canonical JSON (sorted keys, no spaces) of
     the scenario's name, its resolved parameters and its components
-    (:meth:`Simulation.describe`). ``run.json`` holds the hash, the
+    (:meth:`Simulation.describe`; the compiled engine's thread count left
+    out: results do not depend on it). ``run.json`` holds the hash, the
     checkpoint the whole record (so that a mismatch names its keys).
     """
     from .io.atomic import to_builtin
 
+    components = dict(components or {})
+    if isinstance(components.get("engine"), dict):   # results do not depend on threads
+        components["engine"] = {k: v for k, v in components["engine"].items()
+                                if k != "threads"}
     body = to_builtin({"scenario": name, "parameters": params, "components": components})
     text = json.dumps(body, sort_keys=True, separators=(",", ":"))
     return {"sha256": hashlib.sha256(text.encode()).hexdigest(), **body}

@@ -306,7 +306,7 @@ def _check_metric_found(metric, rec) -> None:
         known = set(METRICS) | set(results)
         raise ParameterError(f"--metric {metric!r}: the scenario's cases give no such result"
                              f"{did_you_mean(metric, known)}; expected one of "
-                             f"{', '.join(sorted(known))} (stopped after the first case)")
+                             f"{', '.join(sorted(known))} (the study stopped at this case)")
 
 
 def _write_case(rec):

@@ -52,7 +52,7 @@ def test_codes_are_distinct_and_interrupted_is_128_plus_the_signal():
     from sphkit.cli import exit_interrupted
     from sphkit.runner import Stopped
 
-    assert len(set(EXIT_CODES)) == len(EXIT_CODES) == 5
+    assert sorted(EXIT_CODES) == [0, 1, 2, 3, 129, 130, 143]
     assert exit_interrupted(KeyboardInterrupt()) == 130
     assert exit_interrupted(Stopped(signal.SIGTERM)) == 143
     assert exit_interrupted(Stopped(signal.SIGHUP)) == 129
@@ -71,7 +71,7 @@ def test_user_guide_has_the_one_table():
     text = GUIDE.read_text()
     section = text.split("## Exit codes", 1)[1].split("\n## ", 1)[0]
     rows = re.findall(r"^\| `?(\d+)`?", section, re.M)
-    assert sorted(int(r) for r in rows) == sorted(list(EXIT_CODES) + [129, 143])
+    assert sorted(int(r) for r in rows) == sorted(EXIT_CODES)
 
 
 # ---------------------------------------------------------------- refused before work

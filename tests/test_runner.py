@@ -161,3 +161,13 @@ def test_case_lock_of_a_process_that_is_gone_is_taken_over(tmp_path, dead_pid):
     assert rec["status"] == "ok", rec["error"]
     assert not (d / LOCK_NAME).exists()
     assert json.loads((d / "report.json").read_text())["status"] == "ok"
+
+
+def test_provenance_ignores_the_thread_count_only():
+    comps = {"kernel": {"class": "CubicSpline"},
+             "engine": {"class": "compiled", "threads": 4, "skin": 0.1}}
+    a = provenance("sod", {"n_left": 64}, comps)
+    b = provenance("sod", {"n_left": 64}, {**comps, "engine": {**comps["engine"], "threads": 1}})
+    c = provenance("sod", {"n_left": 64}, {**comps, "engine": {**comps["engine"], "skin": 0.2}})
+    assert a["sha256"] == b["sha256"] != c["sha256"]
+    assert comps["engine"]["threads"] == 4          # the caller's dict is left alone
