@@ -49,7 +49,10 @@ def exit_interrupted(exc: BaseException) -> int:
 
 
 def _epilog() -> str:
-    rows = [f"  {code:>3}  {what}" for code, what in EXIT_CODES.items()]
+    import textwrap
+
+    rows = [textwrap.fill(what, 79, initial_indent=f"  {code:>3}  ",
+                          subsequent_indent=" " * 7) for code, what in EXIT_CODES.items()]
     return "exit codes:\n" + "\n".join(rows)
 
 
