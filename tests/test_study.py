@@ -170,3 +170,19 @@ def test_a_study_without_a_resolution_key_fits_nothing():
     assert all(np.isnan(f["p"]) and np.isnan(f["q"]) for f in res.fits().values())
     text = res.table()
     assert "N^-p" not in text and text.count("\n") == 4
+
+
+def test_an_undeclared_result_metric_stops_the_study_at_the_first_case(tmp_path,
+                                                                       monkeypatch):
+    """A scenario whose study_results are not declared in advance: a metric none of its
+    cases gives stops the study after the first finished case, not after all of them."""
+    from sphkit_sod import SodShockTube
+
+    monkeypatch.setattr(SodShockTube, "study_results",
+                        lambda self, params, directory: {"front_speed": 1.0})
+    assert get_scenario("sod").study_result_names() is None
+    with pytest.raises(ParameterError, match="--metric 'front_sped'.*did you mean "
+                       "'front_speed'"):
+        study("sod", vary={"n_left": "64,128,256"}, sets={"t_end": 0.02}, out=tmp_path,
+              jobs=1, metric="front_sped")
+    assert len(list(tmp_path.glob("cases/*/case.json"))) == 1
