@@ -81,6 +81,7 @@ def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool =
                              "angular_momentum_drift")},
         "checks": [{"name": c.name, "state": copy.deepcopy(c.state())} for c in sim.checks],
         "fields": [f.to_dict() for f in p.specs.values()],
+        "provenance": sim.provenance,
     }
     arrays = {k: np.array(getattr(p, k)) for k in _STATE}
     arrays.update({FIELD + k: np.array(a) for k, a in p.fields.items()})

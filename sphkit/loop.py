@@ -201,6 +201,9 @@ def _output(sim, report, sync, c0) -> None:
 
 def _save(sim, report, sync, h_pre) -> None:
     from .checkpoint import save
+    # the held sync point is older than this output: dropped first, so that an
+    # interruption during or after this write never puts it back in its place
+    sync.held = None
     save(sync.path, sim, report, sync.done, h_pre, sync.steps0, sync.evals0)
     sync.written(sim.steps)
 

@@ -172,6 +172,9 @@ class Simulation:
     _sync: object = attrs.field(default=None, init=False)
     #: the per-particle fields declared by the particles and the components
     field_set: FieldSet = attrs.field(factory=FieldSet, init=False)
+    #: where the run came from (:func:`sphkit.runner.provenance`: the scenario, its
+    #: resolved parameters, the components and their hash); every checkpoint keeps it
+    provenance: dict | None = attrs.field(default=None, init=False)
 
     @sync_steps.validator
     def _check_sync(self, attribute, value):
