@@ -1,4 +1,4 @@
-"""The Simulation: particles and components composed, one right-hand side, a run loop."""
+"""The Simulation: particles and components composed, one right-hand side (the run loop: :mod:`sphkit.loop`)."""
 from __future__ import annotations
 
 from typing import Callable
