@@ -1,37 +1,36 @@
-"""The default shock tube: sphkit against the course report's O(N^2) method, same run.
+"""The default shock tube: sphkit against the course report's method, same run.
 
 Usage::
 
-    python benchmarks/bench_course_method.py              # all three baselines, 3 reps of sphkit
-    python benchmarks/bench_course_method.py --no-loops   # skip the pure-Python loop (~15 s)
+    python benchmarks/bench_course_method.py            # ~30 s: the table and the paired ratio
+    python benchmarks/bench_course_method.py --loops    # also a plain-Python double loop (~20 s)
 
-The course report integrated its tube by brute force: every particle
-against every other, each right-hand side. This script runs that method on
-exactly the particles of ``sphkit run shock-tube`` (320 + 80 moving,
-40 fixed buffers, h = 0.015, cubic spline, Monaghan viscosity with
-alpha = beta = 1 and eps = 0.01, ideal gas gamma = 1.4, RK4 with dt = 0.005
-for 40 steps to t = 0.2), with the same equations as sphkit's constant-h
-scheme (summation density with the self term, symmetric pressure and
-viscous terms, du/dt from p_i/rho_i^2 + Pi/2), in two forms:
+The course report integrated its tube with an O(N^2) numpy program: every
+pair of particles at once as N x N arrays built by broadcasting, a cubic
+spline, Monaghan's viscosity and RK4. This script runs that method
+(``rhs_numpy``) on exactly the particles of ``sphkit run shock-tube``
+(320 + 80 moving, 40 fixed buffers, h = 0.015, cubic spline, Monaghan
+viscosity with alpha = beta = 1 and eps = 0.01, ideal gas gamma = 1.4, RK4
+with dt = 0.005 for 40 steps to t = 0.2), with the same equations as
+sphkit's constant-h scheme (summation density with the self term,
+symmetric pressure and viscous terms, du/dt from p_i/rho_i^2 + Pi/2), in
+the same invocation as sphkit's scenario on both of its paths
+(``engine="numpy"``, which ``auto`` takes at this size, and
+``engine="compiled"``, caches warm). Run time is the integration alone
+(set-up excluded) for every row; the table gives each method's time, how
+many times faster sphkit's default run is, and the largest difference of
+the final density from sphkit's, which shows that every row computed the
+same tube.
 
-* ``python loops``: a double loop over all pairs in plain Python, as a
-  from-scratch script is usually written;
-* ``numpy N x N``: the same all-pairs sums as N x N arrays (vectorised,
-  still O(N^2) work and memory).
+This VM's speed drifts by up to 2x within minutes, so the ratio of two runs
+a minute apart is partly the drift. The course method therefore also runs
+in blocks of its steps, each block followed by one default sphkit run
+(``--pairs``, default 10); the "paired" line gives the median and range of
+block time (scaled to the whole run) over the run that followed it.
 
-and times sphkit's scenario on both of its paths (``engine="numpy"``, the
-default for this size, and ``engine="compiled"``, caches warm). Run time
-is the integration alone (set-up excluded) for every row; the table gives
-each method's time, its ratio to sphkit's default run, and the largest
-difference of the final density from sphkit's, which shows that every row
-computed the same tube.
-
-This VM's speed drifts by up to 2x within minutes, and not alike for numpy
-and the interpreter, so the ratio of two runs minutes apart is partly the
-drift. The python loops therefore also run in blocks of their steps, each
-block followed by one default sphkit run (``--pairs``, default 10); the
-"paired" line gives the median and range of block time (scaled to the whole
-run) over the run that followed it.
+``--loops`` adds the same method written as a double loop in plain Python,
+which is not what the course report did (it is ~3x slower than its numpy
+arrays), for comparison with older figures.
 """
 from __future__ import annotations
 
@@ -161,10 +160,11 @@ def rk4(rhs, x, v, u, m, h, fixed, dt, steps, lists, block=0, between=None):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--no-loops", action="store_true", help="skip the pure-Python loop")
+    ap.add_argument("--loops", action="store_true",
+                    help="also the method as a plain-Python double loop (not the course's)")
     ap.add_argument("--reps", type=int, default=3, help="best of this many sphkit runs")
     ap.add_argument("--pairs", type=int, default=10,
-                    help="default runs interleaved with the python loops' steps (the paired ratio)")
+                    help="default runs interleaved with the course method's steps (the paired ratio)")
     args = ap.parse_args(argv)
 
     sc = get_scenario("shock-tube")
@@ -196,41 +196,39 @@ def main(argv=None):
                integrator=base.integrator, engine="compiled").run(dt)
     rows = []
     t_np, rho_ref, evals = sphkit_run("numpy")
-    rows.append(("sphkit, engine numpy (default)", t_np, rho_ref))
+    rows.append(("sphkit, engine numpy (the default, auto)", t_np, rho_ref))
     t_c, rho_c, _ = sphkit_run("compiled")
     rows.append(("sphkit, engine compiled", t_c, rho_c))
-    t0 = time.perf_counter()
-    _, rho, _ = rk4(rhs_numpy, x, v, u, m, h, fixed, dt, steps, lists=False)
-    rows.append(("course method, numpy N x N", time.perf_counter() - t0, rho))
-    paired = []
-    if not args.no_loops:
-        # this VM's speed drifts by up to 2x within minutes, and not alike for
-        # numpy and for the interpreter: a default sphkit run follows every
-        # block of the loops' steps, and each block (scaled to the whole run)
-        # is set against the run that follows it
-        block = max(1, steps // args.pairs)
-        runs = []
-        _, rho, blocks = rk4(rhs_loops, x, v, u, m, h, fixed, dt, steps, lists=True,
-                             block=block, between=lambda: runs.append(one_run("numpy")[0]))
-        rows.append(("course method, python loops", sum(blocks), rho))
-        nsteps = [block] * (len(blocks) - 1) + [steps - block * (len(blocks) - 1)]
-        paired = [b * steps / k / t for b, k, t in zip(blocks, nsteps, runs)]
+    # the course report's method; a default sphkit run follows every block of
+    # its steps, and each block (scaled to the whole run) is set against it
+    block = max(1, steps // args.pairs)
+    runs = []
+    _, rho, blocks = rk4(rhs_numpy, x, v, u, m, h, fixed, dt, steps, lists=False,
+                         block=block, between=lambda: runs.append(one_run("numpy")[0]))
+    t_course = sum(blocks)
+    rows.append(("course report's method: numpy N x N broadcasting, RK4", t_course, rho))
+    nsteps = [block] * (len(blocks) - 1) + [steps - block * (len(blocks) - 1)]
+    paired = [b * steps / k / t for b, k, t in zip(blocks, nsteps, runs)]
+    if args.loops:
+        t0 = time.perf_counter()
+        _, rho, _ = rk4(rhs_loops, x, v, u, m, h, fixed, dt, steps, lists=True)
+        rows.append(("the same as a plain-Python double loop (not the course's)",
+                     time.perf_counter() - t0, rho))
 
     import numba
-    print("# bench_course_method: `sphkit run shock-tube` against the O(N^2) method")
+    print("# bench_course_method: `sphkit run shock-tube` against the course report's method")
     print(f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, "
           f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}, {time.strftime('%Y-%m-%d %H:%M')}")
     print(f"N = {p0.n} ({int(fixed.sum())} fixed), RK4 dt = {dt}, {steps} steps, "
           f"{evals} rhs evaluations by sphkit\n")
-    print("| method | run s | time / sphkit default | max abs diff of final rho vs sphkit |")
+    print("| method | run s | course method's time / this | max abs diff of final rho vs sphkit |")
     print("|---|---:|---:|---:|")
     for name, t, rho in rows:
-        print(f"| {name} | {t:.4g} | {t / t_np:.3g} | {np.max(np.abs(rho - rho_ref)):.2e} |")
-    if paired:
-        q = np.percentile(paired, [0, 50, 100])
-        print(f"\npaired: the python loops against the default run (numpy path) that follows "
-              f"each block of {block} of their steps, {len(paired)} pairs: median {q[1]:.3g}x "
-              f"(range {q[0]:.3g}-{q[2]:.3g}x)")
+        print(f"| {name} | {t:.4g} | {t_course / t:.3g} | {np.max(np.abs(rho - rho_ref)):.2e} |")
+    q = np.percentile(paired, [0, 50, 100])
+    print(f"\npaired: the course method against the default run (numpy path) that follows "
+          f"each block of {block} of its steps, {len(paired)} pairs: the default run is "
+          f"{q[1]:.3g}x faster (median; range {q[0]:.3g}-{q[2]:.3g}x)")
 
 
 if __name__ == "__main__":
