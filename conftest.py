@@ -171,14 +171,21 @@ def compare(language: str, expected: str, got: str) -> str | None:
 # ---------------------------------------------------------------- running
 
 class Page:
-    """A page's working directory (made at its first block, removed at the end)."""
+    """A page's working directory (made at its first block, removed at the end),
+    with the page's files (its labelled blocks) written into it at once, so that
+    a block finds them whichever blocks the run selects."""
 
     def __init__(self):
         self.dir: Path | None = None
+        self.files: dict[str, str] = {}
 
     def workdir(self) -> Path:
         if self.dir is None:
             self.dir = Path(tempfile.mkdtemp(prefix="sphkit-docs-"))
+            for name, text in self.files.items():
+                target = self.dir / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_text(text)
         return self.dir
 
 
@@ -310,12 +317,20 @@ def _check_output(block: Block, got: str):
                              f"its output differs from the listing at line {out.line}\n{msg}")
 
 
+def _check_file(block: Block, page: Page):
+    """A labelled block is a file: it must parse, and it is on disk as shown."""
+    if block.language == "python":
+        compile(block.source, f"{block.path}:{block.line} ({block.label})", "exec")
+    elif block.language == "toml" and sys.version_info >= (3, 11):
+        import tomllib
+        tomllib.loads(block.source)
+    assert (page.workdir() / block.label).read_text() == block.source
+
+
 def _python_runner(block: Block, page: Page):
     def run(namespace):
-        if block.label:
-            target = page.workdir() / block.label
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_text(block.source)
+        if block.label:           # a file of the page (written with the working directory)
+            _check_file(block, page)
             return
         got = run_python(page, namespace, block.source, f"{block.path}:{block.line}")
         _check_output(block, got)
@@ -393,6 +408,9 @@ def parse_page(document):
         yield Region(m.start(), m.end(), m.group(1),
                      Evaluator(_FakeBlock(m, document), page,
                                _setup_runner(m.group(1), page, document.path)))
+    for b in blocks:
+        if b.label and b.language in ("python", "toml"):
+            page.files[b.label] = b.source
     for b in blocks:
         if b.language == "python":
             run = _python_runner(b, page)
