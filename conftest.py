@@ -404,7 +404,7 @@ def parse_page(document):
                 and (not b.prose_before or "output" in b.directives)):
             prev.output = b
             b.paired = True
-    for m in re.finditer(r"<!--\s*setup:\s*(\S+)\s*-->", document.text):
+    for m in re.finditer(r"^<!--\s*setup:\s*(\S+)\s*-->[ \t]*$", document.text, re.M):
         yield Region(m.start(), m.end(), m.group(1),
                      Evaluator(_FakeBlock(m, document), page,
                                _setup_runner(m.group(1), page, document.path)))
