@@ -178,9 +178,14 @@ class Page:
     def __init__(self):
         self.dir: Path | None = None
         self.files: dict[str, str] = {}
+        self.registries: list[tuple[dict, dict]] = []
 
     def workdir(self) -> Path:
         if self.dir is None:
+            # what a page registers (a kernel, an integrator) leaves with the page
+            from sphkit.integrators import INTEGRATORS
+            from sphkit.kernels import KERNELS
+            self.registries = [(reg, dict(reg)) for reg in (KERNELS, INTEGRATORS)]
             self.dir = Path(tempfile.mkdtemp(prefix="sphkit-docs-"))
             for name, text in self.files.items():
                 target = self.dir / name
@@ -437,6 +442,9 @@ class _FakeBlock:
 def _teardown(namespace):
     page = namespace.get("__docs_page__")
     if page is not None and page.dir is not None:
+        for registry, before in page.registries:
+            registry.clear()
+            registry.update(before)
         for name, mod in list(sys.modules.items()):
             f = getattr(mod, "__file__", None) or ""
             if f.startswith(str(page.dir)):
