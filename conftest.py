@@ -113,7 +113,11 @@ def compare_text(expected: str, got: str) -> str | None:
         kinds += k
     m = re.fullmatch("".join(parts), "\n".join(out) + "\n")
     if m is None:
-        diff = "\n".join(difflib.unified_diff(exp, out, "documented", "printed", lineterm=""))
+        # wall times shown as <wall> on both sides, so that the diff shows what counts
+        def mask(lines):
+            return [_WALL.sub("<wall>", ln) for ln in lines]
+        diff = "\n".join(difflib.unified_diff(mask(exp), mask(out), "documented", "printed",
+                                               lineterm=""))
         return "the output's text differs from the documented one:\n" + diff
     bad = []
     for i, (k, g) in enumerate(zip(kinds, m.groups())):
