@@ -334,11 +334,16 @@ class Neighbours(_WorstOutput):
 
 
 class ScaledError(Check):
-    """The final L1 error of one field at most ``limit`` times a scale the scene knows.
+    """The L1 error of one field at most ``limit`` times a scale the scene knows,
+    at every output time.
 
     Subclasses set ``name``, ``field`` and ``hint`` and implement
-    :meth:`scale`, returning ``(scale, what)`` -- the error a sound run is
-    measured against and its description (``scale <= 0``: not judged).
+    :meth:`scale`, returning ``(scale, what)`` at an output time -- the error
+    a sound run is measured against and its description (``scale <= 0``: not
+    judged at that time). Every output after the start is judged
+    (``RunReport.errors``), not only the last: errors that cancel at the end
+    (two pulses overlapping, a wave coming back) do not hide an output that
+    was far off. The worst output is reported.
     """
 
     field = "rho"
@@ -347,21 +352,34 @@ class ScaledError(Check):
     def __init__(self, scenario, params, limit):
         self.scenario, self.params, self.limit = scenario, params, float(limit)
 
-    def scale(self, sim, report) -> tuple[float, str]:  # pragma: no cover - abstract
+    def scale(self, sim, report, t) -> tuple[float, str]:  # pragma: no cover - abstract
         raise NotImplementedError
 
     def evaluate(self, sim, report):
-        e = report.final_errors.get(self.field)
-        if e is None or not e == e:
+        rows = [e for e in report.errors
+                if e.get("t", 0.0) > report.t_start and e.get(self.field) is not None
+                and e[self.field] == e[self.field]]
+        if not rows:
             return self._result(None, None, self.limit, f"not judged: no {self.field} error")
-        scale, what = self.scale(sim, report)
-        if not scale > 0:
-            return self._result(None, None, self.limit, f"not judged: {what}")
-        ratio = e / scale
+        worst, why = None, ""
+        for e in rows:
+            scale, what = self.scale(sim, report, e["t"])
+            if not scale > 0:
+                why = what
+                continue
+            ratio = e[self.field] / scale
+            if worst is None or ratio > worst[0]:
+                worst = (ratio, e, what)
+        if worst is None:
+            return self._result(None, None, self.limit, f"not judged: {why}")
+        ratio, e, what = worst
         ok = ratio <= self.limit
+        when = "" if e is rows[-1] else f" at t = {e['t']:.4g}"
+        detail = f"L1({self.field}) {e[self.field]:.3g}{when} = {ratio:.3g} x {what}"
+        if len(rows) > 1:
+            detail += f" (worst of {len(rows)} outputs)"
         return self._result(ok, ratio, self.limit,
-                            f"L1({self.field}) {e:.3g} = {ratio:.3g} x {what}"
-                            + ("" if ok else f": over {self.limit:g}x ({self.hint})"))
+                            detail + ("" if ok else f": over {self.limit:g}x ({self.hint})"))
 
 
 def default_checks() -> list:

@@ -450,12 +450,11 @@ class RiemannError(ScaledError):
     def __init__(self, scenario, params, limit=3.0):
         super().__init__(scenario, params, limit)
 
-    def scale(self, sim, report):
+    def scale(self, sim, report, t):
         x = sim.particles.x[:, 0]
-        xl, xr = self.scenario.end_reach(self.params, report.t_end, float(sim.particles.h.max()))
+        xl, xr = self.scenario.end_reach(self.params, t, float(sim.particles.h.max()))
         grid = np.linspace(max(xl, x.min()), min(xr, x.max()), 2001)
-        rho = np.asarray(self.scenario.solver(self.params).sample(grid, report.t_end)["rho"],
-                         float)
+        rho = np.asarray(self.scenario.solver(self.params).sample(grid, t)["rho"], float)
         dx = max(self.scenario.spacing(self.params))
         if not np.ptp(rho) > 0:
             return 0.0, "a uniform state"

@@ -123,7 +123,7 @@ class AcousticError(ScaledError):
     def __init__(self, scenario, params, limit=0.05):
         super().__init__(scenario, params, limit)
 
-    def scale(self, sim, report):
+    def scale(self, sim, report, t):
         dx = 1.0 / self.params["n"]
         x = (np.arange(self.params["n"]) + 0.5) * dx
         scale = float(np.sum(self.scenario.excess(self.params, x)) * dx)
