@@ -72,3 +72,40 @@ def test_scaled_error_unit_worst_output():
     rep.errors[1]["rho"] = 0.02           # at 2x: passes; the start (t = 0) is not judged
     r = Flat(None, {}, limit=3.0).evaluate(None, rep)
     assert r.passed is True and r.value == pytest.approx(2.0)
+
+
+def test_sedov_shock_judges_every_output_once_resolved():
+    """The Sedov check on lattices whose density is the similarity solution at each
+    output, except one output in the middle where no shock has formed (the gas
+    uniform): judged only at the end that run was ok; now it is not. Outputs before
+    the shock has run 8 spacings (the shell unresolved) are not judged."""
+    from types import SimpleNamespace
+
+    from sphkit import Particles
+    from sphkit_sod.sedov import SedovShock
+
+    sc = get_scenario("sedov")
+    params = sc.resolve({"n": 64})
+    sol = sc.solution(params)
+    t_end = sc.t_end(params)
+    parts = sc.initial_particles(params)
+    r = np.linalg.norm(parts.x, axis=1)
+
+    def at(t, uniform=False):
+        rho = np.full(parts.n, params["rho0"]) if uniform else sol.sample(r, t)["rho"]
+        p = Particles(x=parts.x, v=parts.v, m=parts.m, u=parts.u, h=parts.h, rho=rho)
+        return SimpleNamespace(particles=p, t=t, last=object())
+
+    report = RunReport(t_start=0.0, t_end=t_end)
+    times = [0.05 * t_end, 0.5 * t_end, t_end]       # R = 2.9, 9.1, 12.8 spacings
+    for bad in (1, None, 0):
+        chk = SedovShock(sc, params)
+        chk.start(None)
+        for k, t in enumerate(times):
+            chk.observe(at(t, uniform=k == bad))
+        res = chk.evaluate(at(t_end), report)
+        print(bad, res.detail)
+        if bad == 1:
+            assert res.passed is False and f"at t = {times[1]:.4g}" in res.detail
+        else:                     # sound, or wrong only before the shell is resolved
+            assert res.passed is True and "2 outputs judged" in res.detail

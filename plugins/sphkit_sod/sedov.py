@@ -150,24 +150,41 @@ class SedovBlast(Scenario):
 
 
 class SedovShock(Check):
-    r"""The shock is where the similarity solution puts it, and it is a shock.
+    r"""The shock is where the similarity solution puts it, and it is a shock,
+    at every output time.
 
     From the radial density profile (bins of half the ambient smoothing
-    length :math:`h_0`) at the end: the radius of its maximum must lie
+    length :math:`h_0`) at an output: the radius of its maximum must lie
     within ``limit`` (1.5) :math:`h_0` of :math:`R(t)`, and the maximum must
     rise at least a third of the jump :math:`\Delta\rho = 2\rho_0/(\gamma-1)`
-    above the ambient density. SPH smears the thin shell; measured at the
+    above the ambient density. Every output at which the shock has run at
+    least 8 spacings (the shortest ``r_end`` the scene accepts; before that the
+    shell is not resolved yet) is judged, not only the last; the worst is
+    reported. SPH smears the thin shell; measured at the
     defaults (R = 0.3): n = 32, maximum 2.31 (0.44 of the jump) 0.75 h0
-    inside R; n = 64, 2.83 (0.61) 0.25 h0 inside. Without artificial
-    viscosity (``alpha = beta = 0``, n = 32) the particles stream through
-    each other: maximum 1.73 (0.24 of the jump) 1.7 h0 inside R -- the L1
-    error alone (0.202 against 0.116) would not have told.
+    inside R; n = 64, 2.83 (0.61) 0.25 h0 inside; n = 48 with six outputs,
+    from R = 8.3 spacings on, 0.38-0.58 of the jump within 0.74 h0. Without
+    artificial viscosity (``alpha = beta = 0``, n = 32) the particles stream
+    through each other: maximum 1.73 (0.24 of the jump) 1.7 h0 inside R --
+    the L1 error alone (0.202 against 0.116) would not have told.
     """
 
     name = "sedov-shock"
+    #: the shock is judged once it has run this many spacings
+    min_spacings = 8.0
 
     def __init__(self, scenario, params, limit=1.5):
         self.scenario, self.params, self.limit = scenario, params, float(limit)
+        self._rows = []
+
+    def start(self, sim):
+        self._rows = []
+
+    def state(self):
+        return {"rows": [list(r) for r in self._rows]}
+
+    def restore(self, state):
+        self._rows = [tuple(r) for r in state.get("rows", [])]
 
     def profile(self, sim):
         """Radial bins (of h0 / 2) of the density: ``(centres, mean rho)``."""
@@ -182,20 +199,39 @@ class SedovShock(Check):
         mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
         return 0.5 * (edges[1:] + edges[:-1]), mean
 
-    def evaluate(self, sim, report):
+    def measure(self, sim, t):
+        """``(t, R, r_max, rho_max, off, rise)`` of the profile now."""
         p = self.params
         h0 = p["h_factor"] / p["n"]
-        R = self.scenario.solution(p).shock_radius(report.t_end)
+        R = self.scenario.solution(p).shock_radius(t)
         centres, rho = self.profile(sim)
         k = int(np.nanargmax(rho))
-        off = abs(centres[k] - R) / h0
         jump = 2.0 * p["rho0"] / (p["gamma"] - 1.0)
-        rise = (rho[k] - p["rho0"]) / jump
-        ok = off <= self.limit and rise >= 1.0 / 3.0
-        detail = (f"density maximum {rho[k]:.3g} at r = {centres[k]:.3g}: {off:.2g} h0 from "
+        return (float(t), float(R), float(centres[k]), float(rho[k]),
+                float(abs(centres[k] - R) / h0), float((rho[k] - p["rho0"]) / jump))
+
+    def observe(self, sim):
+        if sim.t <= 0 or sim.last is None:
+            return
+        R = self.scenario.solution(self.params).shock_radius(sim.t)
+        if R >= self.min_spacings / self.params["n"]:
+            self._rows.append(self.measure(sim, sim.t))
+
+    def evaluate(self, sim, report):
+        p = self.params
+        rows = list(self._rows)
+        if not rows or rows[-1][0] < report.t_end:
+            rows.append(self.measure(sim, report.t_end))
+        bad = [r for r in rows if r[4] > self.limit or r[5] < 1.0 / 3.0]
+        t, R, rk, rho_k, off, rise = bad[0] if bad else max(rows, key=lambda r: r[4])
+        jump = 2.0 * p["rho0"] / (p["gamma"] - 1.0)
+        when = "" if t == rows[-1][0] else f" at t = {t:.4g}"
+        detail = (f"density maximum {rho_k:.3g} at r = {rk:.3g}{when}: {off:.2g} h0 from "
                   f"R = {R:.3g}, {rise:.2f} of the jump to {p['rho0'] + jump:.3g}")
-        if not ok:
+        if len(rows) > 1:
+            detail += f" ({len(rows)} outputs judged)"
+        if bad:
             detail += (f" (expected within {self.limit:g} h0 and at least 1/3 of the jump: "
                        "the shock is misplaced or not captured -- viscosity, step or "
                        "resolution)")
-        return self._result(ok, off, self.limit, detail)
+        return self._result(not bad, off, self.limit, detail)
