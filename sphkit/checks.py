@@ -50,9 +50,11 @@ Built in (thresholds are attributes):
 ``neighbours``
     at every output at most ``fraction`` (1 %) of the moving particles have
     an estimated neighbour number :math:`V_d (s h/\Delta)^d` (Delta the
-    local spacing (m/rho)^(1/d)) below ``n_min`` (3) or above ``n_max``
-    (2000): h out of its sane range against the local spacing
-    (:class:`Neighbours`).
+    local spacing (m/rho)^(1/d)) below ``n_min`` (:math:`V_d 1.5^d`: 3 in 1D,
+    7.1 in 2D, 14.1 in 3D) or above ``n_max`` (2000, or the particle count
+    if smaller): h out of its sane range against the local spacing
+    (:class:`Neighbours`); an adaptive ``eta`` outside its range for the
+    kernel is refused before the run.
 """
 from __future__ import annotations
 
@@ -265,30 +267,57 @@ _BALL = {1: 2.0, 2: math.pi, 3: 4.0 * math.pi / 3.0}
 
 @attrs.define
 class Neighbours(_WorstOutput):
-    r"""h within its sane range against the local spacing, at every output.
+    r"""h within its sane range against the local spacing and the particle count,
+    at every output.
 
     The local spacing of particle i is :math:`\Delta_i = (m_i/\rho_i)^{1/d}`,
     and :math:`n_i = V_d (s\,h_i/\Delta_i)^d` (s the kernel's support,
     :math:`V_d` the unit ball's volume) is about how many neighbours it has.
     Fails when more than ``fraction`` (1 %) of the moving particles have
-    :math:`n_i <` ``n_min`` (3: fewer cannot make a gradient; SPH's error
-    then is no longer the resolution's) or :math:`n_i >` ``n_max`` (2000: h
-    far above the spacing, resolution thrown away at a cost that grows as
-    :math:`n_i`). Measured at the scenarios' defaults: the Sod tube (adaptive
+    :math:`n_i <` ``n_min`` or :math:`n_i >` ``n_max``. By default (``None``)
+    both follow the scene: ``n_min`` is :math:`V_d\,1.5^d` (3 in 1D, 7.1 in
+    2D, 14.1 in 3D: a support of 1.5 spacings, the least
+    :func:`sphkit.smoothing.smoothing_factor_range` accepts; fewer cannot make
+    a gradient, SPH's error then is no longer the resolution's); ``n_max`` is
+    2000 or the number of particles, whichever is smaller (h far above the
+    spacing throws resolution away at a cost that grows as :math:`n_i`; an
+    estimate above the particle count means the kernel is larger than the
+    whole set). Measured at the scenarios' defaults: the Sod tube (adaptive
     h, eta = 1) n = 4.0; the course report's tube (h = 0.015) 8-32; the
     planets (eta = 1.2) about 58; the Sedov blast 2D (eta = 1.2) 18.
+
+    :meth:`start` also refuses an adaptive policy's ``eta`` outside
+    :func:`sphkit.smoothing.smoothing_factor_range` for the kernel (a
+    :class:`~sphkit.errors.ParameterError` naming it), before the first step.
     """
 
-    n_min: float = 3.0
-    n_max: float = 2000.0
+    n_min: float | None = None
+    n_max: float | None = None
     fraction: float = 0.01
     _lo: float = attrs.field(default=math.inf, init=False)
     _hi: float = attrs.field(default=0.0, init=False)
     name = "neighbours"
+    #: the largest neighbour number judged sane in any scene
+    N_MAX = 2000.0
 
     def start(self, sim):
+        from .smoothing import check_smoothing
+
+        if getattr(sim, "smoothing", None) is not None:
+            check_smoothing(sim.smoothing, sim.kernel)
         super().start(sim)
         self._lo, self._hi = math.inf, 0.0
+
+    def limits(self, sim) -> tuple[float, float, str]:
+        """``(n_min, n_max, why n_max)`` for this scene."""
+        d = sim.particles.dim
+        lo = _BALL[d] * 1.5 ** d if self.n_min is None else float(self.n_min)
+        if self.n_max is not None:
+            return lo, float(self.n_max), ""
+        n = int(sim.particles.n)
+        if n < self.N_MAX:
+            return lo, float(n), " (the particle count)"
+        return lo, self.N_MAX, ""
 
     def estimate(self, sim):
         """The neighbour-number estimate :math:`n_i` of every particle."""
@@ -307,8 +336,8 @@ class Neighbours(_WorstOutput):
             return
         self._lo = min(self._lo, float(n[mov].min()))
         self._hi = max(self._hi, float(n[mov].max()))
-        self._note(np.flatnonzero(mov & ((n < self.n_min) | (n > self.n_max))), mov.sum(),
-                   sim.t)
+        lo, hi, _ = self.limits(sim)
+        self._note(np.flatnonzero(mov & ((n < lo) | (n > hi))), mov.sum(), sim.t)
 
     def state(self):
         return {**super().state(), "lo": self._lo if math.isfinite(self._lo) else None,
@@ -322,8 +351,8 @@ class Neighbours(_WorstOutput):
     def evaluate(self, sim, report):
         frac, n = self._fraction(sim)
         ok = frac <= self.fraction
-        detail = (f"neighbours ~{self._lo:.3g} to {self._hi:.3g} (sane: {self.n_min:g} to "
-                  f"{self.n_max:g})")
+        lo, hi, why = self.limits(sim)
+        detail = f"neighbours ~{self._lo:.3g} to {self._hi:.3g} (sane: {lo:.3g} to {hi:.4g}{why})"
         if self._worst:
             detail += (f"; {self._worst} of {n} moving particles outside at t = "
                        f"{self._t:.4g}, e.g. {self._first}")

@@ -94,6 +94,15 @@ class RunReport:
         """L1 errors at the last output time ({} if no reference)."""
         return dict(self.errors[-1]) if self.errors else {}
 
+    def _h_failure_note(self, count) -> str:
+        """What ``h_failures > 0`` means, for the table."""
+        if not count:
+            return ""
+        return (f"  WARNING: in {count} particle-evaluations (of {self.rhs_evals} evaluations) "
+                "h did not converge or met h_min/h_max; those particles keep a bounded h "
+                "and a density that is not eta's (particles without neighbours, eta, "
+                "h_min or h_max)")
+
     def to_dict(self) -> dict:
         d = attrs.asdict(self)
         d["time_per_step"] = self.time_per_step
@@ -149,7 +158,7 @@ class RunReport:
                 txt = f"numpy ({eng.get('reason', '')})"
             lines.insert(2, f"  engine     {txt}")
         for k, v in self.counters.items():
-            lines.append(f"  {k:<10} {v}")
+            lines.append(f"  {k:<10} {v}" + (self._h_failure_note(v) if k == "h_failures" else ""))
         if self.checks:
             lines.append("  checks:")
             mark = {True: "pass", False: "FAIL", None: "n/a "}

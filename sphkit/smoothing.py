@@ -15,7 +15,9 @@ from .hydro import density_sum, pair_sum
 from .errors import ParameterError
 from .neighbours import PairCache, Pairs, find_pairs
 
-__all__ = ["SmoothingLength", "ConstantH", "AdaptiveH", "DensityResult"]
+__all__ = ["SmoothingLength", "ConstantH", "AdaptiveH", "DensityResult",
+           "SUPPORT_SPACINGS", "smoothing_factor_range", "expected_neighbours",
+           "check_smoothing_factor", "check_smoothing"]
 
 
 @attrs.define
@@ -184,3 +186,65 @@ class AdaptiveH(SmoothingLength):
         final = Pairs(pairs.i.compress(keep), pairs.j.compress(keep),
                       pairs.dx.compress(keep, axis=0), pairs.r.compress(keep))
         return DensityResult(rho, h, omega, final, failed)
+
+
+# ---------------------------------------------------------------- parameter bounds
+#: the kernel's support radius, in particle spacings, that a smoothing factor may
+#: give: ``(lowest, highest)``
+SUPPORT_SPACINGS = (1.5, 6.0)
+#: volume of the unit ball in 1, 2, 3 dimensions
+_BALL = {1: 2.0, 2: np.pi, 3: 4.0 * np.pi / 3.0}
+
+
+def expected_neighbours(factor: float, kernel) -> float:
+    r"""Neighbours within the support of :math:`h = \eta\,\Delta` on a uniform lattice,
+    :math:`N = V_d\,(s\,\eta)^d` (``s`` the kernel's support in units of h)."""
+    return float(_BALL[kernel.dim] * (kernel.support * factor) ** kernel.dim)
+
+
+def smoothing_factor_range(kernel) -> tuple[float, float]:
+    r"""The sane range of :math:`\eta = h/\Delta` (``eta``, ``h_factor``) for ``kernel``.
+
+    The kernel's support radius :math:`s\,\eta\,\Delta` must span
+    :data:`SUPPORT_SPACINGS` (1.5 to 6) particle spacings :math:`\Delta`, so
+    :math:`1.5/s \le \eta \le 6/s`: for the support-2h kernels (cubic,
+    Wendland C2 and C4) 0.75 to 3, for the quintic spline (3h) 0.5 to 2. In
+    d dimensions that is :math:`V_d (1.5)^d` to :math:`V_d\,6^d` expected
+    neighbours: 3 to 12 in 1D, 7 to 113 in 2D, 14 to 905 in 3D.
+
+    Why: below 1.5 spacings a particle reaches at most its nearest lattice
+    neighbour along an axis, the density sum is its own self term plus a
+    fraction, and no gradient is consistent (measured: the Sod tube at
+    eta = 0.3 and 0.5 collapses the adaptive step at t = 0, at 0.7 it has
+    2.8 neighbours and isolated particles). Above 6 spacings the kernel
+    smooths over 12 and more, far more than any kernel needs for a
+    consistent gradient (the Wendland kernels' largest usual neighbour
+    numbers in 3D, ~400 (Dehnen & Aly 2012), are 4.6 spacings) while the
+    resolution is thrown away and the cost grows as :math:`\eta^d`.
+    """
+    lo, hi = SUPPORT_SPACINGS
+    return lo / kernel.support, hi / kernel.support
+
+
+def check_smoothing_factor(value, kernel, name: str = "eta") -> None:
+    r"""Raise a :class:`~sphkit.errors.ParameterError` naming ``name`` when
+    :math:`\eta` = ``value`` is outside :func:`smoothing_factor_range` for ``kernel``."""
+    lo, hi = smoothing_factor_range(kernel)
+    if not (isinstance(value, (int, float, np.number)) and lo <= value <= hi):
+        n = (expected_neighbours(value, kernel)
+             if isinstance(value, (int, float, np.number)) and value == value else float("nan"))
+        raise ParameterError(
+            f"{name} = {value!r}: with the {getattr(kernel, 'name', type(kernel).__name__)} "
+            f"kernel (support {kernel.support:g}h) in {kernel.dim}D a particle would have "
+            f"about {n:.3g} neighbours; expected {lo:.3g} <= {name} <= {hi:.3g} (its support "
+            f"{SUPPORT_SPACINGS[0]:g} to {SUPPORT_SPACINGS[1]:g} particle spacings, "
+            f"{expected_neighbours(lo, kernel):.3g} to {expected_neighbours(hi, kernel):.3g} "
+            "neighbours: fewer cannot make a gradient, more throw the resolution away)")
+
+
+def check_smoothing(smoothing, kernel) -> None:
+    """The smoothing policy's parameters within their bounds for ``kernel``
+    (:func:`check_smoothing_factor` on an adaptive policy's ``eta``)."""
+    eta = getattr(smoothing, "eta", None)
+    if eta is not None:
+        check_smoothing_factor(eta, kernel, f"{type(smoothing).__name__}.eta")

@@ -375,28 +375,36 @@ def test_relaxed_check_reads_the_relaxation_records():
 
 
 def test_neighbours_check_fails_on_too_few_and_too_many():
-    """h out of its sane range against the spacing: the adaptive Sod tube at eta = 0.6
-    has ~2.8 neighbours (under 3; the particles barely see each other, so 'isolated'
-    fails too); a 3D lattice with h = 4 spacings ~2145 (over 2000)."""
+    """h out of its sane range against the spacing: the adaptive Sod tube at eta = 0.7
+    would have ~2.8 neighbours (under 3; the particles barely see each other) and is
+    refused before it runs, naming h_factor; a 3D lattice with h = 0.3 spacings has
+    ~0.9 (under 14.1, the 3D minimum), one with h = 4 spacings ~2145 (over the
+    particle count, 216)."""
     from types import SimpleNamespace
 
     from sphkit.checks import Neighbours
 
-    sim, rep = run("sod", {"n_left": 128, "h_factor": 0.7})
-    c = by_name(rep)["neighbours"]
-    print(c["detail"])
-    assert rep.status == "suspect" and "neighbours" in rep.failed_checks
-    assert "~2.8" in c["detail"]
+    with pytest.raises(ParameterError, match=r"h_factor = 0.7: .* about 2.8 neighbours; "
+                       r"expected 0.75 <= h_factor <= 3"):
+        run("sod", {"n_left": 128, "h_factor": 0.7})
     sim, rep = run("sod", {"n_left": 128})
     assert by_name(rep)["neighbours"]["passed"] is True and "~4 to 4" in \
         by_name(rep)["neighbours"]["detail"]
     g = (np.arange(6) + 0.5) / 6
     x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    parts = Particles(x=x, v=np.zeros_like(x), m=np.full(216, 1 / 216), u=np.ones(216),
-                      h=np.full(216, 4 / 6), rho=np.ones(216))
-    fake = SimpleNamespace(particles=parts, kernel=CubicSpline(3), last=object(), t=0.0)
-    chk = Neighbours()
-    chk.start(fake)
-    chk.observe(fake)
-    r = chk.evaluate(fake, None)
+
+    def lattice(h):
+        parts = Particles(x=x, v=np.zeros_like(x), m=np.full(216, 1 / 216), u=np.ones(216),
+                          h=np.full(216, h / 6), rho=np.ones(216))
+        fake = SimpleNamespace(particles=parts, kernel=CubicSpline(3), last=object(), t=0.0)
+        chk = Neighbours()
+        chk.start(fake)
+        chk.observe(fake)
+        return chk.evaluate(fake, None)
+
+    r = lattice(0.3)
+    print(r.detail)
+    assert r.passed is False and r.value == 1.0 and "sane: 14.1 to 216" in r.detail
+    r = lattice(4.0)
+    print(r.detail)
     assert r.passed is False and r.value == 1.0 and "2.14e+03" in r.detail

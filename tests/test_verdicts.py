@@ -109,3 +109,77 @@ def test_sedov_shock_judges_every_output_once_resolved():
             assert res.passed is False and f"at t = {times[1]:.4g}" in res.detail
         else:                     # sound, or wrong only before the shell is resolved
             assert res.passed is True and "2 outputs judged" in res.detail
+
+
+# ----------------------------------------------------------------------
+# 2. sanity bounds relative to the scene
+# ----------------------------------------------------------------------
+def test_neighbour_number_above_the_particle_count_is_not_sane():
+    """20 particles in 1D with h = 8 spacings: ~32 neighbours each, more than there
+    are particles (under the old fixed bound of 2000, so it passed)."""
+    from types import SimpleNamespace
+
+    from sphkit import CubicSpline, Particles
+    from sphkit.checks import Neighbours
+
+    x = (np.arange(20) + 0.5) / 20
+    parts = Particles(x=x, v=np.zeros(20), m=np.full(20, 1 / 20), u=np.ones(20),
+                      h=np.full(20, 8 / 20), rho=np.ones(20))
+    fake = SimpleNamespace(particles=parts, kernel=CubicSpline(1), last=object(), t=0.0)
+    chk = Neighbours()
+    chk.start(fake)
+    chk.observe(fake)
+    r = chk.evaluate(fake, None)
+    print(r.detail)
+    assert r.passed is False and "~32 to 32" in r.detail and "to 20 (the particle count)" in r.detail
+    parts.h[:] = 1.5 / 20                        # 6 neighbours: sane
+    chk.start(fake)
+    chk.observe(fake)
+    assert chk.evaluate(fake, None).passed is True
+
+
+@pytest.mark.parametrize("scenario, key, value, extra", [
+    ("sod", "h_factor", 0.3, {"n_left": 160}),         # was: TimestepCollapse at t = 0
+    ("sod", "h_factor", 3.5, {}),                       # was: accepted
+    ("shock-tube", "h_factor", 0.5, {"h": 0.0}),        # was: u < 0 at t = 0.03
+    ("tait-pulse", "h_factor", 0.4, {}),                # was: suspect after 4644 steps
+    ("tait-pulse", "h_factor", 8.0, {}),                # was: suspect
+    ("sedov", "h_factor", 0.4, {"n": 32}),              # was: TimestepCollapse
+    ("evrard", "eta", 0.4, {}),                         # was: TimestepCollapse
+    ("evrard", "eta", 5.0, {}),                         # was: non-finite v after 4 steps
+    ("planet-collision", "eta", 0.4, {"n": 50}),        # was: TimestepCollapse
+    ("planet-collision", "eta", 4.0, {"n": 50}),        # was: dt = nan
+])
+def test_smoothing_factor_out_of_range_is_refused_naming_it(scenario, key, value, extra):
+    sc = get_scenario(scenario)
+    with pytest.raises(ParameterError, match=rf"{key} = {value}: with the \w+ kernel .* "
+                       rf"neighbours; expected [0-9.]+ <= {key} <= [0-9.]+ "):
+        sc.resolve({key: value, **extra})
+
+
+def test_adaptive_eta_out_of_range_is_refused_before_the_first_step():
+    """A hand-composed simulation (no scenario) with AdaptiveH(eta=0.3): a
+    ParameterError naming AdaptiveH.eta, not a timestep collapse."""
+    import attrs
+
+    from sphkit import AdaptiveH
+    from sphkit.smoothing import smoothing_factor_range
+
+    sc = get_scenario("sod")
+    params = sc.resolve({"n_left": 80})
+    sim = sc.build(params)
+    sim = attrs.evolve(sim, smoothing=AdaptiveH(eta=0.3))
+    with pytest.raises(ParameterError, match=r"AdaptiveH.eta = 0.3: .*expected 0.75 <= "
+                       r"AdaptiveH.eta <= 3 "):
+        sim.run(params["t_end"])
+    assert smoothing_factor_range(sim.kernel) == (0.75, 3.0)
+    from sphkit import get_kernel
+    assert smoothing_factor_range(get_kernel("quintic", 3)) == (0.5, 2.0)
+
+
+def test_h_failures_are_printed_in_the_report():
+    rep = RunReport(scenario="x", rhs_evals=40, counters={"h_failures": 40})
+    assert "WARNING: in 40 particle-evaluations (of 40 evaluations) h did not converge" \
+        in rep.table()
+    rep.counters["h_failures"] = 0
+    assert "WARNING" not in rep.table() and "h_failures 0" in rep.table()

@@ -63,6 +63,8 @@ class EvrardCollapse(Scenario):
         for k in ("u0", "eta", "t_end"):
             if not params[k] > 0:
                 raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        from sphkit.smoothing import check_smoothing_factor
+        check_smoothing_factor(params["eta"], CubicSpline(3), "eta")
 
     def build(self, params):
         from sphkit.gravity import choose_gravity

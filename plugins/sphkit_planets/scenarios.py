@@ -153,6 +153,9 @@ class _PlanetBase(Scenario):
         for k in ("relax_tol", "relax_tau", "eta", "t_end"):
             if not params[k] > 0:
                 raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        from sphkit import CubicSpline
+        from sphkit.smoothing import check_smoothing_factor
+        check_smoothing_factor(params["eta"], CubicSpline(3), "eta")
         if params["n_outputs"] < 1:
             raise ParameterError(f"n_outputs = {params['n_outputs']}; expected >= 1")
 

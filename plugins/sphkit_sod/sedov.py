@@ -67,6 +67,9 @@ class SedovBlast(Scenario):
         for k in ("gamma", "energy", "rho0", "p_ratio", "h_factor", "cfl"):
             if not params[k] > 0:
                 raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        from sphkit.smoothing import check_smoothing_factor
+        check_smoothing_factor(params["h_factor"], get_kernel(params["kernel"], params["dim"]),
+                               "h_factor")
         if not params["gamma"] > 1:
             raise ParameterError(f"gamma = {params['gamma']}; expected > 1")
         if not params["p_ratio"] < 1e-2:

@@ -158,6 +158,11 @@ class ShockTube(Scenario):
         if params["h"] < 0 or params["h_factor"] <= 0:
             raise ParameterError(f"h = {params['h']}, h_factor = {params['h_factor']}; "
                                  "expected h >= 0 and h_factor > 0")
+        if params["smoothing"] == "adaptive" or not params["h"] > 0:
+            # h_factor is used: h = h_factor x the spacing (adaptive, or h = 0)
+            from sphkit.smoothing import check_smoothing_factor
+            check_smoothing_factor(params["h_factor"], get_kernel(params["kernel"], 1),
+                                   "h_factor")
         self._check_resolution(params)
 
     def _check_resolution(self, params):
@@ -335,8 +340,10 @@ class ShockTube(Scenario):
             n_r = int(round((params["x_max"] - params["x0"]) / dxr))
             h_ends = self.smoothing_lengths(params, params["n_left"], n_r)
             r_l, r_r = support * h_ends[0], support * h_ends[-1]
-            speeds = self.solver(params).wave_speeds().values()
+            speeds = self.active_waves(params).values()
             x0, lo, hi = params["x0"], params["x_min"], params["x_max"]
+            if not speeds:    # uniform states: the reservoirs hold them for ever
+                return lo + r_l, hi - r_r
             s_lo, s_hi, s_max = min(speeds), max(speeds), self.signal_speed(params)
             t_l = (lo + r_l - x0) / s_lo if s_lo < 0 else np.inf
             t_r = (hi - r_r - x0) / s_hi if s_hi > 0 else np.inf
@@ -345,6 +352,36 @@ class ShockTube(Scenario):
         cl, cr = np.sqrt(g * pl / rl), np.sqrt(g * pr / rr)
         hs = 2.0 * reach
         return (params["x_min"] + (vl + cl) * t + hs, params["x_max"] + (vr - cr) * t - hs)
+
+    def active_waves(self, params, tol=1e-9):
+        """The waves of the exact solution that carry a jump, by name: their speeds.
+
+        :meth:`ExactRiemannSolver.wave_speeds` lists a left and a right wave
+        and the contact for every problem; a wave across which nothing
+        changes (``|p* - p_K| <= tol`` times the largest pressure, outside
+        vacuum; a contact without a density jump) is no wave: a contact
+        between two gases at one pressure and velocity (stationary or moving)
+        has only the contact, and its acoustic "heads" at ``v -+ c`` disturb
+        nothing. Those do not count in the fan's extent (:class:`RiemannEnds`,
+        :meth:`end_reach`).
+        """
+        solver = self.solver(params)
+        speeds = solver.wave_speeds()
+        if solver.vacuum:
+            return speeds
+        L, R = solver.left, solver.right
+        p_scale = tol * max(L.p, R.p, solver.p_star, 1e-300)
+        rho_scale = tol * max(solver.rho_star_left, solver.rho_star_right, 1e-300)
+        out = {}
+        for name, v in speeds.items():
+            if name.startswith("left") and abs(solver.p_star - L.p) <= p_scale:
+                continue
+            if name.startswith("right") and abs(solver.p_star - R.p) <= p_scale:
+                continue
+            if name == "contact" and abs(solver.rho_star_left - solver.rho_star_right) <= rho_scale:
+                continue
+            out[name] = v
+        return out
 
     def signal_speed(self, params):
         """The fastest signal of the exact solution, ``max(|v| + c)`` over its states."""
@@ -395,7 +432,8 @@ class RiemannEnds(Check):
     """The Riemann fan stays clear of the ends' disturbance up to the end time.
 
     Fails when a wave of the exact solution (its fastest left- and
-    right-going speeds, :meth:`ExactRiemannSolver.wave_speeds`) meets the
+    right-going speeds among the waves that carry a jump,
+    :meth:`ShockTube.active_waves`: a contact at rest stays put) meets the
     zone the tube's ends have disturbed (:meth:`ShockTube.end_reach`) before
     the run's end: the particles there no longer follow a Riemann problem,
     and the reference is masked from there on. A longer tube (x_min, x_max)
@@ -409,7 +447,9 @@ class RiemannEnds(Check):
 
     def evaluate(self, sim, report):
         t = report.t_end
-        speeds = self.scenario.solver(self.params).wave_speeds().values()
+        speeds = self.scenario.active_waves(self.params).values()
+        if not speeds:
+            return self._result(True, None, 0.0, "no wave: the left and right states are one")
         x0 = self.params["x0"]
         fan_l, fan_r = x0 + min(speeds) * t, x0 + max(speeds) * t
         xl, xr = self.scenario.end_reach(self.params, t, float(sim.particles.h.max()))

@@ -65,6 +65,8 @@ class TaitPulse(Scenario):
                 raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
         if params["dt"] < 0:
             raise ParameterError(f"dt = {params['dt']}; expected >= 0 (0 = adaptive)")
+        from sphkit.smoothing import check_smoothing_factor
+        check_smoothing_factor(params["h_factor"], CubicSpline(1), "h_factor")
 
     def t_end(self, params):
         return params["crossings"] / params["c0"]
