@@ -173,9 +173,17 @@ class FixedStep(Check):
 
 @attrs.define
 class ReferenceJump(Check):
-    """L1 error growth between outputs at most ``factor`` x the growth of time."""
+    """L1 error growth between outputs at most ``factor`` x the growth of time.
+
+    ``floor`` (by field, default none): a later error at most this large is
+    no jump -- a scene that knows its resolution's own error scale (the shock
+    tube: spacing x the field's range) sets it, so that one particle crossing
+    a discontinuity of the reference between two outputs is not taken for a
+    wave from outside.
+    """
 
     factor: float = 4.0
+    floor: dict = attrs.field(factory=dict)
     name = "reference-jump"
 
     def evaluate(self, sim, report):
@@ -188,7 +196,8 @@ class ReferenceJump(Check):
             dt_ratio = (b["t"] - report.t_start) / (a["t"] - report.t_start)
             for k, vb in b.items():
                 va = a.get(k)
-                if k == "t" or va is None or not (va > 0) or not (vb == vb):
+                if (k == "t" or va is None or not (va > 0) or not (vb == vb)
+                        or vb <= self.floor.get(k, 0.0)):
                     continue
                 r = (vb / va) / dt_ratio
                 if r > worst:

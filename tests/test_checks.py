@@ -39,7 +39,7 @@ def test_sod_default_checks_all_pass():
     sim, rep = run("sod", {"n_left": 160})
     c = by_name(rep)
     assert set(c) == {"energy", "fixed-step", "reference-jump", "isolated", "neighbours",
-                      "riemann-ends", "riemann-error"}
+                      "riemann-ends", "riemann-error", "riemann-states"}
     assert rep.status == "ok" and rep.failed_checks == []
     assert all(v["passed"] is True for v in c.values()), c
     assert c["energy"]["value"] < 1e-3          # leapfrog at its adaptive step
@@ -163,11 +163,14 @@ def test_energy_not_judged_with_moving_walls_and_verdict():
 
 
 def test_checks_are_per_scene():
-    """A scene may drop or retune checks: the verdict follows what it declares."""
+    """A scene may drop or retune checks: the verdict follows what it declares.
+    (Forward Euler also puts a density spike of 1.44 ahead of the rarefaction at
+    n_left = 80, which ``riemann-states`` fails; dropped here with the energy check.)"""
     sc = get_scenario("sod")
     params = sc.resolve({"n_left": 80, "integrator": "euler"})
     sim = sc.build(params)
-    sim.checks = [c for c in sim.checks if c.name != "energy"] + [EnergyDrift(limit=1.0)]
+    sim.checks = [c for c in sim.checks if c.name not in ("energy", "riemann-states")] + [
+        EnergyDrift(limit=1.0)]
     rep = sim.run(sc.t_end(params), sc.output_times(params))
     assert rep.status == "ok" and by_name(rep)["energy"]["limit"] == 1.0
     assert isinstance(sim.checks[-1], EnergyDrift) and any(isinstance(c, Isolated)
@@ -198,7 +201,7 @@ def test_cli_exit_codes_for_suspect(tmp_path):
            "--set", "integrator=euler", "--no-figures", "--no-progress"]
     proc = subprocess.run(cmd + ["--out", str(tmp_path / "a")], capture_output=True, text=True)
     assert proc.returncode == 2, proc.stderr
-    assert "status: suspect (energy)" in proc.stdout and "FAIL  energy" in proc.stdout
+    assert "status: suspect (energy, riemann-states)" in proc.stdout and "FAIL  energy" in proc.stdout
     assert "verdict suspect" in proc.stderr
     proc = subprocess.run(cmd + ["--out", str(tmp_path / "b"), "--allow-suspect"],
                           capture_output=True, text=True)

@@ -183,3 +183,49 @@ def test_h_failures_are_printed_in_the_report():
         in rep.table()
     rep.counters["h_failures"] = 0
     assert "WARNING" not in rep.table() and "h_failures 0" in rep.table()
+
+
+# ----------------------------------------------------------------------
+# 4. calibration: verdicts that do not depend on resolution the wrong way
+# ----------------------------------------------------------------------
+@pytest.mark.parametrize("n_left", [80, 120, 160])
+def test_noh_wall_heating_is_suspect_at_every_resolution(n_left):
+    """Noh's implosion: the wall heating (density ~2.6 at the wall against 4) is the
+    same at every resolution, and so is the verdict. Before, the L1 scale alone
+    (first order in the spacing) passed it at n_left = 80 and 120 (2.0x, 2.8x) and
+    failed it at 320 (4.4x)."""
+    sim, rep, _ = run("sod", {"preset": "noh", "n_left": n_left})
+    c = by_name(rep)["riemann-states"]
+    print(n_left, c["detail"], by_name(rep)["riemann-error"]["detail"])
+    assert rep.status == "suspect" and c["passed"] is False
+    assert 0.35 < c["value"] < 0.6 and abs(c["detail"].count("x = ")) == 1
+    assert abs(float(c["detail"].split("x = ")[1].split(",")[0])) < 0.02   # at the wall
+
+
+@pytest.mark.parametrize("n_left", [80, 160, 320])
+def test_sod_states_pass_at_every_resolution(n_left):
+    sim, rep, _ = run("sod", {"n_left": n_left})
+    c = by_name(rep)["riemann-states"]
+    print(n_left, c["detail"])
+    assert rep.status == "ok" and c["passed"] is True and c["value"] < 0.1
+
+
+@pytest.mark.parametrize("v", [0.0, 0.5])
+@pytest.mark.parametrize("n_left", [80, 160])
+def test_contact_is_ok_when_its_sound_heads_reach_the_ends(v, n_left):
+    """A contact (density 1 | 0.25, p = 1, v = 0 or 0.5 on both sides) run to
+    t = 0.6, when v -+ c (c = 1.18 and 2.37) has long crossed the tube: nothing
+    but the contact moves in the exact solution, so the ends disturb nothing;
+    the verdict is ok (it was suspect on riemann-ends)."""
+    sim, rep, _ = run("sod", {"n_left": n_left, "rho_l": 1.0, "v_l": v, "p_l": 1.0,
+                              "rho_r": 0.25, "v_r": v, "p_r": 1.0, "t_end": 0.6})
+    c = by_name(rep)
+    print({k: d["detail"] for k, d in c.items()})
+    assert rep.status == "ok", rep.failed_checks
+    assert c["riemann-ends"]["passed"] is True and c["riemann-states"]["value"] < 0.2
+    assert all(np.isfinite(e["rho"]) for e in rep.errors)     # no end masked
+
+
+def test_toro3_euler_stays_suspect_on_the_states():
+    sim, rep, _ = run("sod", {"preset": "toro3", "n_left": 120, "integrator": "euler"})
+    assert rep.status == "suspect" and by_name(rep)["riemann-states"]["value"] > 0.5

@@ -307,8 +307,22 @@ class ShockTube(Scenario):
                          viscosity=MonaghanViscosity(alpha=params["alpha"], beta=params["beta"]),
                          integrator=integrator, timestep=policy, smoothing=smoothing,
                          boundary=boundary, reference=self.reference_function(params), name=self.name)
-        sim.checks += [RiemannEnds(self, params), RiemannError(self, params)]
+        sim.checks += [RiemannEnds(self, params), RiemannError(self, params),
+                       RiemannStates(self, params)]
+        from sphkit.checks import ReferenceJump
+        for chk in sim.checks:
+            if isinstance(chk, ReferenceJump):
+                chk.floor = self.error_floor(params)
         return sim
+
+    def error_floor(self, params):
+        """The L1 error of each field at the resolution's own scale: the coarser
+        spacing times the field's range in the exact solution (at ``t_end``)."""
+        grid = np.linspace(params["x_min"], params["x_max"], 4001)
+        f = self.solver(params).sample(grid, params["t_end"])
+        dx = max(self.spacing(params))
+        return {k: dx * float(np.ptp(np.asarray(f[k], float))) for k in ("rho", "v", "p", "u")
+                if k in f}
 
     def swift_units(self, params):
         """The tube is dimensionless: its units are taken as 1 cm, 1 g, 1 s."""
@@ -499,6 +513,91 @@ class RiemannError(ScaledError):
         if not np.ptp(rho) > 0:
             return 0.0, "a uniform state"
         return dx * float(np.ptp(rho)), f"(spacing {dx:.3g} x density range {np.ptp(rho):.3g})"
+
+
+class RiemannStates(Check):
+    r"""Between the waves the gas is in the exact states, at every output time.
+
+    At each output after the start, away from every wave that carries a jump
+    (farther than ``margin`` (2) kernel supports of the particle's own h from
+    it: the waves are smeared over a few h there) and inside the zone the
+    ends have not disturbed, the largest deviation
+    :math:`\max_i |
+ho_i - 
+ho(x_i, t)| / \Delta
+ho` (:math:`\Delta
+ho`
+    the range of the exact density) must be at most ``limit`` (0.25). SPH
+    converges to the plateaus and fans at any resolution, so this measure
+    does not tighten as the particles get finer, unlike the L1 error's
+    scale (:class:`RiemannError`): it judges a coarse and a fine run alike.
+    Measured (worst output): Sod 0.056 (n_left 160 and 320), the course
+    report's tube 0.054, Toro 2-5 at n_left 160 or 120 0.029-0.046, a
+    stationary or moving contact (p = 1, density 1 | 0.25) 0.10 (the
+    start-up pressure blip's acoustic waves); Noh's implosion 0.45 at
+    n_left = 80, 120 and 320 alike (the wall heating: density 2.6 at the
+    wall against 4), forward Euler on Toro 3 (n_left = 120) 0.84.
+    """
+
+    name = "riemann-states"
+
+    def __init__(self, scenario, params, limit=0.25, margin=2.0):
+        self.scenario, self.params = scenario, params
+        self.limit, self.margin = float(limit), float(margin)
+        self._reference = None
+        self._worst = (0.0, None, None)
+
+    def start(self, sim):
+        self._worst = (0.0, None, None)
+
+    def state(self):
+        return {"worst": list(self._worst)}
+
+    def restore(self, state):
+        w = state.get("worst", [0.0, None, None])
+        self._worst = (float(w[0]), w[1], w[2])
+
+    def deviation(self, sim):
+        """``(largest deviation / density range, its x)`` now; ``(None, None)`` if none."""
+        if self._reference is None:
+            self._reference = self.scenario.reference_function(self.params)
+        p, t = sim.particles, sim.t
+        x = p.x[:, 0]
+        ref = np.asarray(self._reference(t, p)["rho"], float)
+        use = ~p.fixed & np.isfinite(ref)
+        if not use.any() or not np.ptp(ref[use]) > 0:
+            return None, None
+        drho = float(np.ptp(ref[use]))
+        at = [self.params["x0"] + v * t for v in self.scenario.active_waves(self.params).values()]
+        if at:
+            gap = np.min(np.abs(x[:, None] - np.asarray(at)[None, :]), axis=1)
+            use &= gap > self.margin * sim.kernel.support * p.h
+        if not use.any():
+            return None, None
+        dev = np.abs(p.rho - ref) / drho
+        dev = np.where(use, dev, -1.0)
+        k = int(np.argmax(dev))
+        return float(dev[k]), float(x[k])
+
+    def observe(self, sim):
+        if sim.t <= 0 or sim.last is None:
+            return
+        dev, xk = self.deviation(sim)
+        if dev is not None and dev >= self._worst[0]:
+            self._worst = (dev, float(sim.t), xk)
+
+    def evaluate(self, sim, report):
+        dev, t, xk = self._worst
+        if t is None:
+            return self._result(None, None, self.limit,
+                                "not judged: no output with gas away from the waves")
+        ok = dev <= self.limit
+        detail = (f"largest density deviation away from the waves {dev:.3g} of the density "
+                  f"range (x = {xk:.3g}, t = {t:.4g})")
+        if not ok:
+            detail += (f": over {self.limit:g} (the gas between the waves is not in the "
+                       "exact states: wall heating, an unstable integrator or step)")
+        return self._result(ok, dev, self.limit, detail)
 
 
 class LiuLiuShockTube(ShockTube):
