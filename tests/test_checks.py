@@ -208,7 +208,7 @@ def test_cli_exit_codes_for_suspect(tmp_path):
     assert proc.returncode == 0, proc.stderr
     import json
     rep = json.loads((tmp_path / "b" / "report.json").read_text())
-    assert rep["status"] == "suspect" and rep["failed_checks"] == ["energy"]
+    assert rep["status"] == "suspect" and rep["failed_checks"] == ["energy", "riemann-states"]
 
 
 # ----------------------------------------------------------------------
