@@ -229,3 +229,56 @@ def test_contact_is_ok_when_its_sound_heads_reach_the_ends(v, n_left):
 def test_toro3_euler_stays_suspect_on_the_states():
     sim, rep, _ = run("sod", {"preset": "toro3", "n_left": 120, "integrator": "euler"})
     assert rep.status == "suspect" and by_name(rep)["riemann-states"]["value"] > 0.5
+
+
+# ----------------------------------------------------------------------
+# 3. every scene refuses a set-up it cannot hold, before it is built
+# ----------------------------------------------------------------------
+@pytest.mark.parametrize("scenario, overrides, lower", [
+    ("sedov", {"n": 1200}, "lower n (particles per box side)"),       # 1.44e6 particles
+    ("sedov", {"dim": 3, "n": 120}, "lower n (particles per box side)"),
+    ("tait-pulse", {"n": 2_000_000}, "lower n"),
+    ("evrard", {"n": 2_000_000}, "lower n"),
+    ("planet", {"n": 1_000_000}, "lower n (particles per planet)"),
+    ("planet-collision", {"n": 600_000}, "lower n (particles per planet)"),
+    ("sod", {"n_left": 20_000_000}, "fewer particles (n_left)"),
+])
+def test_scene_refuses_what_memory_cannot_hold(monkeypatch, scenario, overrides, lower):
+    """With 2 GiB available (80 % of it usable) each scene refuses a set-up whose
+    estimate is larger, naming the estimate, the limit and what to lower; its
+    defaults still fit."""
+    import sphkit.memory
+
+    monkeypatch.setattr(sphkit.memory, "available_memory", lambda: (2.0 * 2**30, "test"))
+    sc = get_scenario(scenario)
+    with pytest.raises(ParameterError, match=r"needs about [0-9.]+ GiB .*expected at most "
+                       r"1.6 GiB") as err:
+        sc.resolve(overrides)
+    print(err.value)
+    assert lower in str(err.value)
+    sc.resolve({})
+
+
+def test_memory_limit_follows_ulimit(tmp_path):
+    """Under ``ulimit -v`` (1.5 GB) a Tait pulse of 2e6 particles is refused with the
+    address-space limit named (before, it allocated until MemoryError)."""
+    import subprocess
+    import sys
+
+    code = ("from sphkit import get_scenario\n"
+            "try:\n    get_scenario('tait-pulse').resolve({'n': 2000000})\n"
+            "except Exception as e:\n    print(type(e).__name__, e)\n")
+    out = subprocess.run(["bash", "-c", f"ulimit -v 1500000; {sys.executable} -c \"{code}\""],
+                         capture_output=True, text=True, timeout=120)
+    print(out.stdout, out.stderr[-500:])
+    assert out.stdout.startswith("ParameterError this set-up needs about")
+    assert "ulimit -v" in out.stdout and "steps" in out.stdout
+
+
+def test_memory_estimate_paths():
+    from sphkit.memory import estimate_memory
+
+    need, path = estimate_memory(100, 18, 2)          # below the compiled threshold
+    assert path == "numpy" and need == 100 * (400 + 160 * 18)
+    need, path = estimate_memory(10**6, 58, 3, engine="compiled")
+    assert path == "compiled" and need == 1.7e9

@@ -63,8 +63,12 @@ class EvrardCollapse(Scenario):
         for k in ("u0", "eta", "t_end"):
             if not params[k] > 0:
                 raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
-        from sphkit.smoothing import check_smoothing_factor
+        from sphkit.memory import check_memory
+        from sphkit.smoothing import check_smoothing_factor, expected_neighbours
         check_smoothing_factor(params["eta"], CubicSpline(3), "eta")
+        # the set-up carves the sphere from a cubic lattice of 6/pi n points
+        check_memory(params["n"], expected_neighbours(params["eta"], CubicSpline(3)), 3, "n",
+                     extra_per_particle=6.0 / np.pi * 3 * 8 * 4)
 
     def build(self, params):
         from sphkit.gravity import choose_gravity

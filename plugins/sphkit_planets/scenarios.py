@@ -154,8 +154,13 @@ class _PlanetBase(Scenario):
             if not params[k] > 0:
                 raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
         from sphkit import CubicSpline
-        from sphkit.smoothing import check_smoothing_factor
+        from sphkit.memory import check_memory
+        from sphkit.smoothing import check_smoothing_factor, expected_neighbours
         check_smoothing_factor(params["eta"], CubicSpline(3), "eta")
+        # a lattice stretched onto the profile, relaxed before the run: the same lists
+        check_memory(self.n_planets * params["n"],
+                     expected_neighbours(params["eta"], CubicSpline(3)), 3,
+                     "n (particles per planet)", extra_per_particle=200.0)
         if params["n_outputs"] < 1:
             raise ParameterError(f"n_outputs = {params['n_outputs']}; expected >= 1")
 
@@ -164,6 +169,7 @@ class PlanetScenario(_PlanetBase):
     """One relaxed, isolated n = 1 polytrope (a Jupiter), evolved for a few t_dyn."""
 
     name = "planet"
+    n_planets = 1
     description = ("an isolated relaxed Jupiter-like n = 1 polytrope (gamma = 2), "
                    "evolved to test its equilibrium")
     params = _common(
@@ -222,6 +228,7 @@ class PlanetCollision(_PlanetBase):
     """Two relaxed, spinning planets on the Kepler orbit that gives the asked-for contact."""
 
     name = "planet-collision"
+    n_planets = 2
     description = ("two rotating Jupiters (2 x 600 particles) in a glancing collision that "
                    "merges, with debris")
     params = _common(

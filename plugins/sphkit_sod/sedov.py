@@ -67,9 +67,14 @@ class SedovBlast(Scenario):
         for k in ("gamma", "energy", "rho0", "p_ratio", "h_factor", "cfl"):
             if not params[k] > 0:
                 raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
-        from sphkit.smoothing import check_smoothing_factor
-        check_smoothing_factor(params["h_factor"], get_kernel(params["kernel"], params["dim"]),
-                               "h_factor")
+        from sphkit.memory import check_memory
+        from sphkit.smoothing import check_smoothing_factor, expected_neighbours
+        kernel = get_kernel(params["kernel"], params["dim"])
+        check_smoothing_factor(params["h_factor"], kernel, "h_factor")
+        # measured: 192 steps at n = 64 in 2D, in proportion to n (the CFL step ~ h)
+        check_memory(params["n"] ** params["dim"], expected_neighbours(params["h_factor"], kernel),
+                     params["dim"], "n (particles per box side)",
+                     steps=3.0 * params["n"] if params["dim"] == 2 else None)
         if not params["gamma"] > 1:
             raise ParameterError(f"gamma = {params['gamma']}; expected > 1")
         if not params["p_ratio"] < 1e-2:

@@ -212,15 +212,19 @@ class ShockTube(Scenario):
                  + (nr + nbr) * (2.0 * support * hs[-1] / dxr + 1.0))
         pairs_per = pairs / n
         need = n * _BYTES_PER_PARTICLE + pairs * _BYTES_PER_PAIR
-        if need > MEMORY_LIMIT:
+        from sphkit.memory import USABLE, available_memory
+        avail, source = available_memory()
+        limit = min(MEMORY_LIMIT, USABLE * avail)
+        if need > limit:
             (_, vl, _), (_, vr, _) = self.states(params)
             why = (f"{n_fluid} in the tube, {nbl} + {nbr} in the reservoirs that feed the "
                    f"inflow (v_l = {vl:g}, v_r = {vr:g}) until t_end = {params['t_end']:g}")
             raise ParameterError(
                 f"this set-up needs about {need / 2**30:.1f} GiB ({n} particles: {why}; "
                 f"{pairs_per:.0f} neighbours each); expected at most "
-                f"{MEMORY_LIMIT / 2**30:.0f} GiB: fewer particles (n_left), a smaller h or "
-                "h_factor, or an earlier t_end")
+                f"{limit / 2**30:.1f} GiB ("
+                + ("the tube's cap" if limit == MEMORY_LIMIT else f"{USABLE:.0%} of {source}")
+                + "): fewer particles (n_left), a smaller h or h_factor, or an earlier t_end")
 
     def spacing(self, params):
         (rl, _, _), (rr, _, _) = self.states(params)

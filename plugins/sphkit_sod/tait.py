@@ -65,8 +65,14 @@ class TaitPulse(Scenario):
                 raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
         if params["dt"] < 0:
             raise ParameterError(f"dt = {params['dt']}; expected >= 0 (0 = adaptive)")
-        from sphkit.smoothing import check_smoothing_factor
+        from sphkit.memory import check_memory
+        from sphkit.smoothing import check_smoothing_factor, expected_neighbours
         check_smoothing_factor(params["h_factor"], CubicSpline(1), "h_factor")
+        # measured: 272 adaptive steps at n = 400, 0.3 crossings; the step ~ 1/n
+        steps = (self.t_end(params) / params["dt"] if params["dt"] else
+                 272.0 * params["n"] / 400.0 * params["crossings"] / 0.3)
+        check_memory(params["n"], expected_neighbours(params["h_factor"], CubicSpline(1)), 1,
+                     "n", steps=steps)
 
     def t_end(self, params):
         return params["crossings"] / params["c0"]
