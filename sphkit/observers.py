@@ -114,6 +114,7 @@ class ProgressBar(Observer):
         self._t0 = 0.0
         self._last = 0.0
         self._shown = False
+        self._dt, self._constraint = float("nan"), ""
 
     def start(self, sim):
         self._t0 = self._last = time.perf_counter()
@@ -125,16 +126,20 @@ class ProgressBar(Observer):
             return
         self._last = now
         self._shown = True
+        self._dt, self._constraint = dt, constraint
+        self._frame(sim, now)
+
+    def _frame(self, sim, now, end=""):
         span = max(sim.t_end - self._start_t, 1e-300)
         frac = min(max((sim.t - self._start_t) / span, 0.0), 1.0)
         fill = int(round(frac * self.width))
         eta = (now - self._t0) * (1 - frac) / frac if frac > 0 else float("nan")
         self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {100 * frac:5.1f}% "
-                          f"t={sim.t:.4g} step {sim.steps} dt={dt:.3g} ({constraint}) "
-                          f"eta {eta:5.1f}s ")
+                          f"t={sim.t:.4g} step {sim.steps} dt={self._dt:.3g} "
+                          f"({self._constraint}) eta {eta:5.1f}s {end}")
         self.stream.flush()
 
     def finish(self, sim, report):
+        """The last frame where the run stopped (100 % when it reached t_end), then a newline."""
         if self._shown:
-            self.stream.write("\n")
-            self.stream.flush()
+            self._frame(sim, time.perf_counter(), end="\n")

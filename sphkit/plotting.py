@@ -36,6 +36,34 @@ def _pick_times(recorder, max_times):
     return times
 
 
+def _legend_below(fig, ax, title, suptitle=""):
+    """One legend (``ax``'s entries) under all panels, where it covers no data
+    (and room for the figure's ``suptitle`` above them)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if suptitle:
+        fig.suptitle(suptitle)
+    fig.tight_layout(rect=(0, 0.08, 1, 0.95 if suptitle else 1))
+    if handles:
+        fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8,
+                   title=title, title_fontsize=8, markerscale=3, frameon=False)
+
+
+def _readable_log_ticks(axis):
+    """Plain-number tick labels on a log axis (0.5, 1, 2, 5 ...), with ticks at 2 and 5
+    of each decade when the data span under two decades (where 10^k alone would leave
+    one label or none)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    lo, hi = axis.get_view_interval()
+    fmt = FuncFormatter(lambda v, _: f"{v:.3g}")
+    axis.set_major_formatter(fmt)
+    if lo > 0 and hi / lo < 100.0:
+        axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+        axis.set_minor_formatter(NullFormatter())
+    else:
+        axis.set_minor_formatter(NullFormatter())
+
+
 def shock_tube_figure(recorder, solver, directory, title: str = "", name: str = "profiles.png",
                       max_times: int = 4) -> Path:
     """Density, pressure, internal energy and velocity against x (like the report's Figure 1).
@@ -65,10 +93,7 @@ def shock_tube_figure(recorder, solver, directory, title: str = "", name: str = 
             ax.set_ylabel(label)
     for ax in axes[1]:
         ax.set_xlabel("x")
-    axes[0, 0].legend(fontsize=8, title="dots: SPH, lines: exact", title_fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
+    _legend_below(fig, axes[0, 0], "dots: SPH, lines: exact", title)
     return save_figure(fig, Path(directory) / name)
 
 
@@ -99,11 +124,7 @@ def radial_profile_figure(recorder, solution, directory, title: str = "",
     for ax, label in zip(axes, ("density $\\rho$", "pressure $p$", "radial velocity $v_r$")):
         ax.set_xlabel("r")
         ax.set_ylabel(label)
-    axes[0].legend(fontsize=8, title="dots: SPH, lines: similarity solution",
-                   title_fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
+    _legend_below(fig, axes[0], "dots: SPH, lines: similarity solution", title)
     return save_figure(fig, Path(directory) / name)
 
 
@@ -154,10 +175,9 @@ def study_figure(result, path) -> Path:
     axn.set_ylabel(result.metric if raw else ylab)
     ax.legend(fontsize=7, title="p: error ~ N^-p, q: time ~ N^q; x: suspect",
               title_fontsize=7)
-    from matplotlib.ticker import NullFormatter
     for a in (ax, axn):
         a.grid(True, which="both", alpha=0.3)
-        a.xaxis.set_minor_formatter(NullFormatter())
+        _readable_log_ticks(a.xaxis)
     fig.suptitle(f"study: {result.name}")
     fig.tight_layout()
     return save_figure(fig, path)

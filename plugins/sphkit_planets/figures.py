@@ -76,6 +76,8 @@ def snapshot_figure(recorder, directory, title: str = "", name: str = "snapshots
         ax.set_aspect("equal")
         ax.set_facecolor("#202030")
         ax.set_title(f"t = {recorder.times[k]:.4g}", fontsize=10)
+        ax.set_xlabel(r"$x - x_{cm}$", fontsize=9)
+        ax.set_ylabel(r"$y - y_{cm}$", fontsize=9)
         ax.tick_params(labelsize=8)
     for ax in list(axes.flat)[len(pick):]:
         ax.set_visible(False)
