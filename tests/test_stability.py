@@ -27,7 +27,7 @@ def test_fast_subset_as_expected(tmp_path):
     saved = json.loads((tmp_path / "stability.json").read_text())["cases"]
     assert [r["case"] for r in saved] == [r["case"] for r in rows]
     md = (tmp_path / "stability.md").read_text()
-    assert "| toro3-euler | suspect | suspect | riemann-error |" in md
+    assert "| toro3-euler | suspect | suspect | riemann-error, riemann-states |" in md
     assert (tmp_path / "stability.png").stat().st_size > 1000
 
 
