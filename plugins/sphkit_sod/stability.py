@@ -26,8 +26,8 @@ def cases():
              "be ok", fast=True),
         Case("noh-planar", "sod", {"preset": "noh"}, "suspect",
              "Noh's implosion, Mach 775 streams into a wall: SPH without artificial "
-             "conduction heats the wall and puts the shocks ahead; its L1 error converges "
-             "slowly (4.4x the resolution scale at n_left = 320); must not be ok"),
+             "conduction heats the wall (0.45 of the density range off between the waves "
+             "at every resolution) and puts the shocks ahead; must not be ok"),
     ]
     out += [
         Case("sedov-2d", "sedov", {}, "ok",
