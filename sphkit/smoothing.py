@@ -226,10 +226,21 @@ def smoothing_factor_range(kernel) -> tuple[float, float]:
     return lo / kernel.support, hi / kernel.support
 
 
-def check_smoothing_factor(value, kernel, name: str = "eta") -> None:
+def check_smoothing_factor(value, kernel, name: str = "eta", n_particles=None,
+                           of: str = "particles") -> None:
     r"""Raise a :class:`~sphkit.errors.ParameterError` naming ``name`` when
-    :math:`\eta` = ``value`` is outside :func:`smoothing_factor_range` for ``kernel``."""
+    :math:`\eta` = ``value`` is outside :func:`smoothing_factor_range` for ``kernel``,
+    or when its :func:`expected_neighbours` exceed ``n_particles`` (the ``of``: the
+    kernel would be larger than the whole body)."""
     lo, hi = smoothing_factor_range(kernel)
+    if (n_particles is not None and isinstance(value, (int, float, np.number))
+            and lo <= value <= hi and expected_neighbours(value, kernel) > n_particles):
+        n = expected_neighbours(value, kernel)
+        fit = (n_particles / _BALL[kernel.dim]) ** (1.0 / kernel.dim) / kernel.support
+        raise ParameterError(
+            f"{name} = {value!r}: a particle would have about {n:.3g} neighbours, more than "
+            f"the {int(n_particles)} {of}: the kernel would be larger than the whole body; "
+            f"expected {name} <= {fit:.3g} here, or more particles")
     if not (isinstance(value, (int, float, np.number)) and lo <= value <= hi):
         n = (expected_neighbours(value, kernel)
              if isinstance(value, (int, float, np.number)) and value == value else float("nan"))

@@ -282,3 +282,14 @@ def test_memory_estimate_paths():
     assert path == "numpy" and need == 100 * (400 + 160 * 18)
     need, path = estimate_memory(10**6, 58, 3, engine="compiled")
     assert path == "compiled" and need == 1.7e9
+
+
+def test_smoothing_factor_larger_than_the_body_is_refused():
+    """A planet of 20 particles at eta = 3 (in range): ~905 neighbours each, more than
+    the scene holds; refused naming eta (it stopped on dt = nan at t = 0.05). Two
+    planets of 50 at eta = 1.2 (58 neighbours, of 100) still run (a stability case)."""
+    with pytest.raises(ParameterError, match=r"eta = 3.0: a particle would have about 905 "
+                       r"neighbours, more than the 20 particles of the scene.*eta <= 0.84"):
+        get_scenario("planet").resolve({"n": 20, "eta": 3.0})
+    get_scenario("planet").resolve({"n": 20, "eta": 0.8})
+    get_scenario("planet-collision").resolve({"n": 50, "eta": 1.2})

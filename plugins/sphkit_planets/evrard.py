@@ -65,7 +65,7 @@ class EvrardCollapse(Scenario):
                 raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
         from sphkit.memory import check_memory
         from sphkit.smoothing import check_smoothing_factor, expected_neighbours
-        check_smoothing_factor(params["eta"], CubicSpline(3), "eta")
+        check_smoothing_factor(params["eta"], CubicSpline(3), "eta", params["n"])
         # the set-up carves the sphere from a cubic lattice of 6/pi n points
         check_memory(params["n"], expected_neighbours(params["eta"], CubicSpline(3)), 3, "n",
                      extra_per_particle=6.0 / np.pi * 3 * 8 * 4)

@@ -156,7 +156,8 @@ class _PlanetBase(Scenario):
         from sphkit import CubicSpline
         from sphkit.memory import check_memory
         from sphkit.smoothing import check_smoothing_factor, expected_neighbours
-        check_smoothing_factor(params["eta"], CubicSpline(3), "eta")
+        check_smoothing_factor(params["eta"], CubicSpline(3), "eta",
+                               self.n_planets * params["n"], "particles of the scene")
         # a lattice stretched onto the profile, relaxed before the run: the same lists
         check_memory(self.n_planets * params["n"],
                      expected_neighbours(params["eta"], CubicSpline(3)), 3,
