@@ -319,8 +319,10 @@ class Neighbours(_WorstOutput):
 
     def limits(self, sim) -> tuple[float, float, str]:
         """``(n_min, n_max, why n_max)`` for this scene."""
+        from .smoothing import SUPPORT_SPACINGS
+
         d = sim.particles.dim
-        lo = _BALL[d] * 1.5 ** d if self.n_min is None else float(self.n_min)
+        lo = _BALL[d] * SUPPORT_SPACINGS[0] ** d if self.n_min is None else float(self.n_min)
         if self.n_max is not None:
             return lo, float(self.n_max), ""
         n = int(sim.particles.n)
