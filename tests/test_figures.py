@@ -22,7 +22,10 @@ def captured(monkeypatch):
         figs.append(fig)
         return path
 
+    import sphkit_planets.figures
+
     monkeypatch.setattr(sphkit.plotting, "save_figure", keep)
+    monkeypatch.setattr(sphkit_planets.figures, "save_figure", keep)
     yield figs
     import matplotlib.pyplot as plt
     for f in figs:
