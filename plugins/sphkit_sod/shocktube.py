@@ -158,6 +158,11 @@ class ShockTube(Scenario):
         if params["h"] < 0 or params["h_factor"] <= 0:
             raise ParameterError(f"h = {params['h']}, h_factor = {params['h_factor']}; "
                                  "expected h >= 0 and h_factor > 0")
+        if params["smoothing"] == "adaptive" or not params["h"] > 0:
+            # h_factor is used: h = h_factor x the spacing (adaptive, or h = 0)
+            from sphkit.smoothing import check_smoothing_factor
+            check_smoothing_factor(params["h_factor"], get_kernel(params["kernel"], 1),
+                                   "h_factor")
         self._check_resolution(params)
 
     def _check_resolution(self, params):
@@ -207,15 +212,19 @@ class ShockTube(Scenario):
                  + (nr + nbr) * (2.0 * support * hs[-1] / dxr + 1.0))
         pairs_per = pairs / n
         need = n * _BYTES_PER_PARTICLE + pairs * _BYTES_PER_PAIR
-        if need > MEMORY_LIMIT:
+        from sphkit.memory import USABLE, available_memory
+        avail, source = available_memory()
+        limit = min(MEMORY_LIMIT, USABLE * avail)
+        if need > limit:
             (_, vl, _), (_, vr, _) = self.states(params)
             why = (f"{n_fluid} in the tube, {nbl} + {nbr} in the reservoirs that feed the "
                    f"inflow (v_l = {vl:g}, v_r = {vr:g}) until t_end = {params['t_end']:g}")
             raise ParameterError(
                 f"this set-up needs about {need / 2**30:.1f} GiB ({n} particles: {why}; "
                 f"{pairs_per:.0f} neighbours each); expected at most "
-                f"{MEMORY_LIMIT / 2**30:.0f} GiB: fewer particles (n_left), a smaller h or "
-                "h_factor, or an earlier t_end")
+                f"{limit / 2**30:.1f} GiB ("
+                + ("the tube's cap" if limit == MEMORY_LIMIT else f"{USABLE:.0%} of {source}")
+                + "): fewer particles (n_left), a smaller h or h_factor, or an earlier t_end")
 
     def spacing(self, params):
         (rl, _, _), (rr, _, _) = self.states(params)
@@ -302,8 +311,22 @@ class ShockTube(Scenario):
                          viscosity=MonaghanViscosity(alpha=params["alpha"], beta=params["beta"]),
                          integrator=integrator, timestep=policy, smoothing=smoothing,
                          boundary=boundary, reference=self.reference_function(params), name=self.name)
-        sim.checks += [RiemannEnds(self, params), RiemannError(self, params)]
+        sim.checks += [RiemannEnds(self, params), RiemannError(self, params),
+                       RiemannStates(self, params)]
+        from sphkit.checks import ReferenceJump
+        for chk in sim.checks:
+            if isinstance(chk, ReferenceJump):
+                chk.floor = self.error_floor(params)
         return sim
+
+    def error_floor(self, params):
+        """The L1 error of each field at the resolution's own scale: the coarser
+        spacing times the field's range in the exact solution (at ``t_end``)."""
+        grid = np.linspace(params["x_min"], params["x_max"], 4001)
+        f = self.solver(params).sample(grid, params["t_end"])
+        dx = max(self.spacing(params))
+        return {k: dx * float(np.ptp(np.asarray(f[k], float))) for k in ("rho", "v", "p", "u")
+                if k in f}
 
     def swift_units(self, params):
         """The tube is dimensionless: its units are taken as 1 cm, 1 g, 1 s."""
@@ -335,8 +358,10 @@ class ShockTube(Scenario):
             n_r = int(round((params["x_max"] - params["x0"]) / dxr))
             h_ends = self.smoothing_lengths(params, params["n_left"], n_r)
             r_l, r_r = support * h_ends[0], support * h_ends[-1]
-            speeds = self.solver(params).wave_speeds().values()
+            speeds = self.active_waves(params).values()
             x0, lo, hi = params["x0"], params["x_min"], params["x_max"]
+            if not speeds:    # uniform states: the reservoirs hold them for ever
+                return lo + r_l, hi - r_r
             s_lo, s_hi, s_max = min(speeds), max(speeds), self.signal_speed(params)
             t_l = (lo + r_l - x0) / s_lo if s_lo < 0 else np.inf
             t_r = (hi - r_r - x0) / s_hi if s_hi > 0 else np.inf
@@ -345,6 +370,36 @@ class ShockTube(Scenario):
         cl, cr = np.sqrt(g * pl / rl), np.sqrt(g * pr / rr)
         hs = 2.0 * reach
         return (params["x_min"] + (vl + cl) * t + hs, params["x_max"] + (vr - cr) * t - hs)
+
+    def active_waves(self, params, tol=1e-9):
+        """The waves of the exact solution that carry a jump, by name: their speeds.
+
+        :meth:`ExactRiemannSolver.wave_speeds` lists a left and a right wave
+        and the contact for every problem; a wave across which nothing
+        changes (``|p* - p_K| <= tol`` times the largest pressure, outside
+        vacuum; a contact without a density jump) is no wave: a contact
+        between two gases at one pressure and velocity (stationary or moving)
+        has only the contact, and its acoustic "heads" at ``v -+ c`` disturb
+        nothing. Those do not count in the fan's extent (:class:`RiemannEnds`,
+        :meth:`end_reach`).
+        """
+        solver = self.solver(params)
+        speeds = solver.wave_speeds()
+        if solver.vacuum:
+            return speeds
+        L, R = solver.left, solver.right
+        p_scale = tol * max(L.p, R.p, solver.p_star, 1e-300)
+        rho_scale = tol * max(solver.rho_star_left, solver.rho_star_right, 1e-300)
+        out = {}
+        for name, v in speeds.items():
+            if name.startswith("left") and abs(solver.p_star - L.p) <= p_scale:
+                continue
+            if name.startswith("right") and abs(solver.p_star - R.p) <= p_scale:
+                continue
+            if name == "contact" and abs(solver.rho_star_left - solver.rho_star_right) <= rho_scale:
+                continue
+            out[name] = v
+        return out
 
     def signal_speed(self, params):
         """The fastest signal of the exact solution, ``max(|v| + c)`` over its states."""
@@ -395,7 +450,8 @@ class RiemannEnds(Check):
     """The Riemann fan stays clear of the ends' disturbance up to the end time.
 
     Fails when a wave of the exact solution (its fastest left- and
-    right-going speeds, :meth:`ExactRiemannSolver.wave_speeds`) meets the
+    right-going speeds among the waves that carry a jump,
+    :meth:`ShockTube.active_waves`: a contact at rest stays put) meets the
     zone the tube's ends have disturbed (:meth:`ShockTube.end_reach`) before
     the run's end: the particles there no longer follow a Riemann problem,
     and the reference is masked from there on. A longer tube (x_min, x_max)
@@ -409,7 +465,9 @@ class RiemannEnds(Check):
 
     def evaluate(self, sim, report):
         t = report.t_end
-        speeds = self.scenario.solver(self.params).wave_speeds().values()
+        speeds = self.scenario.active_waves(self.params).values()
+        if not speeds:
+            return self._result(True, None, 0.0, "no wave: the left and right states are one")
         x0 = self.params["x0"]
         fan_l, fan_r = x0 + min(speeds) * t, x0 + max(speeds) * t
         xl, xr = self.scenario.end_reach(self.params, t, float(sim.particles.h.max()))
@@ -450,16 +508,100 @@ class RiemannError(ScaledError):
     def __init__(self, scenario, params, limit=3.0):
         super().__init__(scenario, params, limit)
 
-    def scale(self, sim, report):
+    def scale(self, sim, report, t):
         x = sim.particles.x[:, 0]
-        xl, xr = self.scenario.end_reach(self.params, report.t_end, float(sim.particles.h.max()))
+        xl, xr = self.scenario.end_reach(self.params, t, float(sim.particles.h.max()))
         grid = np.linspace(max(xl, x.min()), min(xr, x.max()), 2001)
-        rho = np.asarray(self.scenario.solver(self.params).sample(grid, report.t_end)["rho"],
-                         float)
+        rho = np.asarray(self.scenario.solver(self.params).sample(grid, t)["rho"], float)
         dx = max(self.scenario.spacing(self.params))
         if not np.ptp(rho) > 0:
             return 0.0, "a uniform state"
         return dx * float(np.ptp(rho)), f"(spacing {dx:.3g} x density range {np.ptp(rho):.3g})"
+
+
+class RiemannStates(Check):
+    r"""Between the waves the gas is in the exact states, at every output time.
+
+    At each output after the start, away from every wave that carries a jump
+    (farther than ``margin`` (2) kernel supports of the particle's own h from
+    it: the waves are smeared over a few h there) and inside the zone the
+    ends have not disturbed, the largest deviation
+    :math:`\max_i |
+ho_i - 
+ho(x_i, t)| / \Delta
+ho` (:math:`\Delta
+ho`
+    the range of the exact density) must be at most ``limit`` (0.25). SPH
+    converges to the plateaus and fans at any resolution, so this measure
+    does not tighten as the particles get finer, unlike the L1 error's
+    scale (:class:`RiemannError`): it judges a coarse and a fine run alike.
+    Measured (worst output): Sod 0.056 (n_left 160 and 320), the course
+    report's tube 0.054, Toro 2-5 at n_left 160 or 120 0.029-0.046, a
+    stationary or moving contact (p = 1, density 1 | 0.25) 0.10 (the
+    start-up pressure blip's acoustic waves); Noh's implosion 0.45 at
+    n_left = 80, 120 and 320 alike (the wall heating: density 2.6 at the
+    wall against 4), forward Euler on Toro 3 (n_left = 120) 0.84.
+    """
+
+    name = "riemann-states"
+
+    def __init__(self, scenario, params, limit=0.25, margin=2.0):
+        self.scenario, self.params = scenario, params
+        self.limit, self.margin = float(limit), float(margin)
+        self._reference = None
+        self._worst = (0.0, None, None)
+
+    def start(self, sim):
+        self._worst = (0.0, None, None)
+
+    def state(self):
+        return {"worst": list(self._worst)}
+
+    def restore(self, state):
+        w = state.get("worst", [0.0, None, None])
+        self._worst = (float(w[0]), w[1], w[2])
+
+    def deviation(self, sim):
+        """``(largest deviation / density range, its x)`` now; ``(None, None)`` if none."""
+        if self._reference is None:
+            self._reference = self.scenario.reference_function(self.params)
+        p, t = sim.particles, sim.t
+        x = p.x[:, 0]
+        ref = np.asarray(self._reference(t, p)["rho"], float)
+        use = ~p.fixed & np.isfinite(ref)
+        if not use.any() or not np.ptp(ref[use]) > 0:
+            return None, None
+        drho = float(np.ptp(ref[use]))
+        at = [self.params["x0"] + v * t for v in self.scenario.active_waves(self.params).values()]
+        if at:
+            gap = np.min(np.abs(x[:, None] - np.asarray(at)[None, :]), axis=1)
+            use &= gap > self.margin * sim.kernel.support * p.h
+        if not use.any():
+            return None, None
+        dev = np.abs(p.rho - ref) / drho
+        dev = np.where(use, dev, -1.0)
+        k = int(np.argmax(dev))
+        return float(dev[k]), float(x[k])
+
+    def observe(self, sim):
+        if sim.t <= 0 or sim.last is None:
+            return
+        dev, xk = self.deviation(sim)
+        if dev is not None and dev >= self._worst[0]:
+            self._worst = (dev, float(sim.t), xk)
+
+    def evaluate(self, sim, report):
+        dev, t, xk = self._worst
+        if t is None:
+            return self._result(None, None, self.limit,
+                                "not judged: no output with gas away from the waves")
+        ok = dev <= self.limit
+        detail = (f"largest density deviation away from the waves {dev:.3g} of the density "
+                  f"range (x = {xk:.3g}, t = {t:.4g})")
+        if not ok:
+            detail += (f": over {self.limit:g} (the gas between the waves is not in the "
+                       "exact states: wall heating, an unstable integrator or step)")
+        return self._result(ok, dev, self.limit, detail)
 
 
 class LiuLiuShockTube(ShockTube):

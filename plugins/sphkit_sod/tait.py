@@ -65,6 +65,14 @@ class TaitPulse(Scenario):
                 raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
         if params["dt"] < 0:
             raise ParameterError(f"dt = {params['dt']}; expected >= 0 (0 = adaptive)")
+        from sphkit.memory import check_memory
+        from sphkit.smoothing import check_smoothing_factor, expected_neighbours
+        check_smoothing_factor(params["h_factor"], CubicSpline(1), "h_factor")
+        # measured: 272 adaptive steps at n = 400, 0.3 crossings; the step ~ 1/n
+        steps = (self.t_end(params) / params["dt"] if params["dt"] else
+                 272.0 * params["n"] / 400.0 * params["crossings"] / 0.3)
+        check_memory(params["n"], expected_neighbours(params["h_factor"], CubicSpline(1)), 1,
+                     "n", steps=steps)
 
     def t_end(self, params):
         return params["crossings"] / params["c0"]
@@ -123,7 +131,7 @@ class AcousticError(ScaledError):
     def __init__(self, scenario, params, limit=0.05):
         super().__init__(scenario, params, limit)
 
-    def scale(self, sim, report):
+    def scale(self, sim, report, t):
         dx = 1.0 / self.params["n"]
         x = (np.arange(self.params["n"]) + 0.5) * dx
         scale = float(np.sum(self.scenario.excess(self.params, x)) * dx)
