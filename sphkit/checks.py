@@ -327,7 +327,7 @@ class Neighbours(_WorstOutput):
             return lo, float(self.n_max), ""
         n = int(sim.particles.n)
         if n < self.N_MAX:
-            return lo, float(n), " (the particle count)"
+            return lo, float(n), ", the particle count"
         return lo, self.N_MAX, ""
 
     def estimate(self, sim):

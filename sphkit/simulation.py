@@ -607,7 +607,8 @@ class Simulation:
             d = {"class": type(c).__name__}
             if attrs.has(type(c)):
                 d.update({k: (v if isinstance(v, (int, float, str, bool, type(None)))
-                              else repr(v)) for k, v in attrs.asdict(c, recurse=False).items()})
+                              else repr(v)) for k, v in attrs.asdict(c, recurse=False).items()
+                          if not k.startswith("_")})     # parameters, not caches
             return d
         out = {k: desc(getattr(self, k)) for k in ("kernel", "eos", "viscosity", "gravity",
                                                    "integrator", "timestep", "smoothing")}
