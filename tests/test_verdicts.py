@@ -131,7 +131,7 @@ def test_neighbour_number_above_the_particle_count_is_not_sane():
     chk.observe(fake)
     r = chk.evaluate(fake, None)
     print(r.detail)
-    assert r.passed is False and "~32 to 32" in r.detail and "to 20 (the particle count)" in r.detail
+    assert r.passed is False and "~32 to 32" in r.detail and "to 20, the particle count" in r.detail
     parts.h[:] = 1.5 / 20                        # 6 neighbours: sane
     chk.start(fake)
     chk.observe(fake)
