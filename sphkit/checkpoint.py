@@ -63,6 +63,14 @@ _STATE = ("x", "v", "u", "rho")
 FIELD = "field."
 
 
+def comparable(components: dict) -> dict:
+    """The components' description without what may change on resuming (the
+    engine's threads: results do not depend on them), as JSON data."""
+    from .io.atomic import to_builtin
+    return json.loads(json.dumps(to_builtin({k: v for k, v in components.items()
+                                             if k != "engine"}), sort_keys=True))
+
+
 def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool = False):
     """The checkpoint of ``sim`` now, in memory: ``(meta, arrays)``.
 
@@ -73,6 +81,7 @@ def capture(sim, report, done: int, h_pre, steps0: int, evals0: int, mid: bool =
     p = sim.particles
     meta = {
         "format": FORMAT, "t": sim.t, "t_start": report.t_start, "t_end": sim.t_end,
+        "output_times": list(sim.output_times), "components": comparable(sim.describe()),
         "done": done, "n": p.n, "dim": p.dim, "name": sim.name, "mid": bool(mid),
         "state": sim.state.since(steps0, evals0),
         "engine_rebuilds": sim.engine_rebuilds,
@@ -152,7 +161,7 @@ class Checkpoint:
             raise ParameterError(f"checkpoint {self.path}: {m['n']} particles in {m['dim']}D; "
                                  f"the simulation has {p.n} in {p.dim}D (another set-up?)")
         saved = [Field.from_dict(d) for d in m["fields"]]
-        if saved != list(p.specs.values()):
+        if not sim.field_set.same_as(saved):
             raise ParameterError(
                 f"checkpoint {self.path}: per-particle fields {[f.name for f in saved]} "
                 f"({'; '.join(map(str, saved)) or 'none'}); the simulation declares "
@@ -160,7 +169,7 @@ class Checkpoint:
                 " (another set-up?)")
         for k in _STATE:
             setattr(p, k, self.arrays[k].copy())
-        p.fields = {f.name: self.arrays[FIELD + f.name].copy() for f in saved}
+        p.fields = {name: self.arrays[FIELD + name].copy() for name in p.specs}
         p.h = self.arrays["h"].copy()
         p.fixed = self.arrays["fixed"].copy()
         sim.t = self.t

@@ -70,8 +70,9 @@ def _dtype(value) -> np.dtype:
         dt = np.dtype(value)
     except TypeError:
         raise ParameterError(f"Field.dtype = {value!r} is not a numpy dtype") from None
-    if dt.kind not in "biuf":
-        raise ParameterError(f"Field.dtype = {dt}; expected bool, integer or float")
+    if dt.kind not in "biuf" or dt == np.float16:
+        raise ParameterError(f"Field.dtype = {dt}; expected bool, integer, float32 or "
+                             "float64 (what VTK, HDF5 and the checkpoints all keep)")
     return dt
 
 
@@ -113,9 +114,20 @@ class Field:
         if self.kind == "evolved" and self.dtype.kind != "f":
             raise ParameterError(f"Field {self.name!r}: an evolved field is integrated in "
                                  f"time and must be floating point; got dtype {self.dtype}")
-        if self.default is not None and not np.isfinite(np.asarray(self.default, float)):
-            raise ParameterError(f"Field {self.name!r}: default = {self.default!r}; "
-                                 "expected a finite number or None")
+        if self.swift_name is not None and not (
+                isinstance(self.swift_name, str) and self.swift_name
+                and "/" not in self.swift_name and self.swift_name.isprintable()):
+            raise ParameterError(f"Field {self.name!r}: swift_name = {self.swift_name!r}; "
+                                 "expected a non-empty dataset name without '/'")
+        if self.default is not None:
+            if isinstance(self.default, bool) and self.dtype.kind != "b":
+                raise ParameterError(f"Field {self.name!r}: default = {self.default!r}; "
+                                     f"expected a number for dtype {self.dtype}")
+            try:
+                self.values(self.default, 1)
+            except ParticleError as e:
+                raise ParameterError(f"Field {self.name!r}: default = {self.default!r} "
+                                     f"does not fit: {e}") from None
 
     @property
     def dataset(self) -> str:
@@ -123,7 +135,12 @@ class Field:
         return self.swift_name or f"sphkit_{self.name}"
 
     def values(self, values, n: int) -> np.ndarray:
-        """``values`` as this field's (n,) array (a new array); raises ParticleError."""
+        """``values`` as this field's (n,) array (a new array); raises ParticleError.
+
+        Values must be numbers that the dtype holds exactly in kind: whole
+        numbers in range for an integer dtype, 0/1 (or bools) for bool,
+        finite numbers that do not overflow for a float dtype (NaN is kept
+        here and refused by :meth:`Particles.validate`)."""
         if values is None:
             if self.default is None and self.kind == "derived":
                 return np.zeros(n, dtype=self.dtype)     # until the first evaluation
@@ -131,26 +148,52 @@ class Field:
                 raise ParticleError(f"field {self.name!r} ({self.kind}) has no values and no "
                                     "default; the scene must give one value per particle",
                                     field=self.name)
-            return np.full(n, self.default, dtype=self.dtype)
-        a = np.asarray(values)
+            values = self.default
+        try:
+            a = np.asarray(values)
+        except (ValueError, TypeError, OverflowError) as e:
+            raise ParticleError(f"field {self.name!r}: the values are not an array of "
+                                f"numbers ({e})", field=self.name) from None
+        if a.dtype.kind not in "biuf":
+            raise ParticleError(f"field {self.name!r}: values of dtype {a.dtype} (e.g. "
+                                f"{a.ravel()[:1].tolist()}); expected numbers for dtype "
+                                f"{self.dtype}", field=self.name)
         if a.shape == ():
             a = np.full(n, a)
         if a.shape != (n,):
             raise ParticleError(f"field {self.name!r} has shape {a.shape}; expected ({n},) "
                                 "to match x", field=self.name)
-        if self.dtype.kind in "iub" and a.dtype.kind == "f":
-            bad = np.flatnonzero(~np.isfinite(a) | (a != np.round(a)))
-            if bad.size:
+        return self._convert(a)
+
+    def _convert(self, a: np.ndarray) -> np.ndarray:
+        kind = self.dtype.kind
+        if kind in "iub":
+            with np.errstate(invalid="ignore"):
+                bad = ~np.isfinite(a) | (a != np.round(a)) if a.dtype.kind == "f" else \
+                    np.zeros(a.shape, bool)
+            if kind == "b":
+                bad |= (a != 0) & (a != 1)
+                what = "0 or 1 (or bools)"
+            else:
+                info = np.iinfo(self.dtype)
+                with np.errstate(invalid="ignore"):
+                    bad |= ~bad & ((a < info.min) | (a > info.max))
+                what = f"whole numbers in [{info.min}, {info.max}]"
+            if bad.any():
+                idx = np.flatnonzero(bad)
                 raise ParticleError(
-                    f"field {self.name!r} = {a[bad[0]].item()!r} at particle(s) {format_indices(bad)}; "
-                    f"expected whole numbers for dtype {self.dtype}", field=self.name,
-                    indices=bad)
-        out = a.astype(self.dtype, copy=True)
-        if self.dtype.kind in "iu" and not np.array_equal(out, a):
-            bad = np.flatnonzero(out != a)
-            raise ParticleError(f"field {self.name!r} = {a[bad[0]].item()!r} at particle(s) "
-                                f"{format_indices(bad)} does not fit dtype {self.dtype}",
-                                field=self.name, indices=bad)
+                    f"field {self.name!r} = {a[idx[0]].item()!r} at particle(s) "
+                    f"{format_indices(idx)}; expected {what} for dtype {self.dtype}",
+                    field=self.name, indices=idx)
+            return a.astype(self.dtype)
+        with np.errstate(over="ignore"):
+            out = a.astype(self.dtype)
+        over = np.isinf(out) & np.isfinite(a)
+        if over.any():
+            idx = np.flatnonzero(over)
+            raise ParticleError(f"field {self.name!r} = {a[idx[0]].item()!r} at particle(s) "
+                                f"{format_indices(idx)} overflows dtype {self.dtype}",
+                                field=self.name, indices=idx)
         return out
 
     def to_dict(self) -> dict:
@@ -219,12 +262,17 @@ class FieldSet:
     def __bool__(self) -> bool:
         return bool(self.specs)
 
-    def add(self, spec: Field, owner: str) -> None:
+    def add(self, spec: Field, owner: str, component: bool = False) -> None:
         have = self.specs.get(spec.name)
         if have is not None and have != spec:
             raise ParameterError(
                 f"field {spec.name!r} is declared twice, differently: {have} by "
                 f"{self.owners[spec.name]} and {spec} by {owner}")
+        if have is not None and component and spec.kind != "constant":
+            raise ParameterError(
+                f"field {spec.name!r} ({spec.kind}) is declared by {self.owners[spec.name]} "
+                f"and by {owner}: a derived or evolved field has one owner, whose "
+                "update_fields computes it (several components may read a constant one)")
         if have is None:
             self.specs[spec.name] = spec
             self.owners[spec.name] = owner
@@ -242,7 +290,7 @@ class FieldSet:
                 if not isinstance(spec, Field):
                     raise ParameterError(f"{type(comp).__name__}.fields holds {spec!r}; "
                                          "expected sphkit.fields.Field declarations")
-                fs.add(spec, type(comp).__name__)
+                fs.add(spec, type(comp).__name__, component=True)
             if any(s.kind != "constant" for s in decl):
                 providers.append(comp)
         for spec in particles.specs.values():
@@ -267,16 +315,23 @@ class FieldSet:
         return np.column_stack([particles.fields[n] for n in names]).astype(float, copy=False)
 
     def unpack(self, particles, w) -> None:
-        for i, name in enumerate(self.evolved):
-            particles.fields[name] = np.ascontiguousarray(w[:, i])
+        """Put the columns of ``w`` back, each in its field's dtype."""
+        names = self.evolved
+        if w.shape != (particles.n, len(names)):
+            raise ParameterError(f"set_state: w has shape {w.shape}; expected "
+                                 f"{(particles.n, len(names))} (the evolved fields "
+                                 f"{list(names)}, one column each)")
+        for i, name in enumerate(names):
+            particles.fields[name] = np.ascontiguousarray(w[:, i],
+                                                          dtype=self.specs[name].dtype)
 
     def evaluate(self, ev, particles, w, fixed) -> tuple[dict, np.ndarray]:
         """Run the providers' hooks on evaluation ``ev``: ``(fields, dw)``, the
         fields' values at this evaluation and the evolved fields' rates."""
         n = particles.n
-        fields = dict(particles.fields)
+        fields = {k: _read_only(a) for k, a in particles.fields.items()}
         for i, name in enumerate(self.evolved):
-            fields[name] = w[:, i]
+            fields[name] = _read_only(w[:, i])
         dw = np.zeros((n, len(self.evolved)))
         col = {name: i for i, name in enumerate(self.evolved)}
         for comp in self.providers:
@@ -288,16 +343,7 @@ class FieldSet:
                     f"{sorted(got) if isinstance(got, dict) else type(got).__name__}; "
                     f"expected a dict with exactly {sorted(want)}")
             for name, val in got.items():
-                a = np.asarray(val, dtype=self.specs[name].dtype)
-                if a.shape != (n,):
-                    raise ParameterError(f"{type(comp).__name__}.update_fields: {name!r} has "
-                                         f"shape {a.shape}; expected ({n},)")
-                if a.dtype.kind == "f" and not np.isfinite(a).all():
-                    idx = np.flatnonzero(~np.isfinite(a))
-                    raise NumericalError(
-                        f"field {name!r} ({self.specs[name].kind}) from "
-                        f"{type(comp).__name__} is not finite at particle(s) "
-                        f"{format_indices(idx)}", field=name, indices=idx)
+                a = self._result(comp, name, val, n, rate=name in col)
                 if name in col:
                     dw[:, col[name]] = a
                 else:
@@ -306,7 +352,43 @@ class FieldSet:
             dw[fixed] = 0.0
         return fields, dw
 
+    def _result(self, comp, name, val, n, rate):
+        """One hook value checked: an (n,) array of finite numbers that the field's
+        dtype holds (a rate: float64); NumericalError or ParameterError naming it."""
+        spec, who = self.specs[name], type(comp).__name__
+        what = "rate" if rate else "value"
+        if val is None or np.ndim(val) != 1 or np.shape(val) != (n,):
+            raise ParameterError(f"{who}.update_fields: the {what} of {name!r} is "
+                                 f"{type(val).__name__} of shape {np.shape(val)}; expected "
+                                 f"an ({n},) array")
+        try:
+            a = np.asarray(val, dtype=float) if rate else spec.values(val, n)
+        except ParticleError as e:
+            raise NumericalError(f"{who}.update_fields: {e}", field=name,
+                                 indices=e.indices) from None
+        except (ValueError, TypeError) as e:
+            raise ParameterError(f"{who}.update_fields: the {what} of {name!r} is not "
+                                 f"numbers ({e})") from None
+        if a.dtype.kind == "f" and not np.isfinite(a).all():
+            idx = np.flatnonzero(~np.isfinite(a))
+            raise NumericalError(
+                f"field {name!r} ({spec.kind}) from {who} is not finite at particle(s) "
+                f"{format_indices(idx)}", field=name, indices=idx)
+        return a
+
+    def same_as(self, specs) -> bool:
+        """Whether ``specs`` (Fields) declare the same fields, in any order (a checkpoint's)."""
+        mine = sorted((f.name, f.kind, f.dtype.str) for f in self.specs.values())
+        return mine == sorted((f.name, f.kind, f.dtype.str) for f in specs)
+
     def describe(self) -> dict:
         """name -> {kind, dtype, owner}, for run.json and the report."""
         return {n: {"kind": f.kind, "dtype": f.dtype.str, "owner": self.owners[n]}
                 for n, f in self.specs.items()}
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A view the hooks cannot write through (the fields are the run's state)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v

@@ -10,13 +10,17 @@ checkpoints (:mod:`sphkit.checkpoint`) and the verdict at the end.
 from __future__ import annotations
 
 import numbers
+import os
 import time
+from collections.abc import Mapping
+from pathlib import Path
 
 import attrs
 import numpy as np
 
 from .checks import verdict
 from .errors import ParameterError
+from .integrators import _remaining
 from .report import RunReport
 
 __all__ = ["run", "SyncPoints"]
@@ -88,12 +92,20 @@ def _check_args(sim, t_end, output_times, checkpoint, resume, checkpoint_every,
                       ("checkpoint_minutes", checkpoint_minutes)):
         if val is not None and checkpoint is None:
             raise ParameterError(f"{name} = {val!r} needs a checkpoint path")
+    if checkpoint is not None:
+        _check_checkpoint_path(checkpoint)
+    if resume is not None:
+        from .checkpoint import Checkpoint
+        if not isinstance(resume, Checkpoint):
+            raise ParameterError(f"resume = {resume!r}; expected a Checkpoint "
+                                 "(sphkit.checkpoint.load(path))")
     t_first = resume.t_start if resume is not None else sim.t
     t_end = _number("t_end", t_end)
-    if t_end <= t_first:
-        raise ParameterError(f"t_end = {t_end!r}; expected a finite time > t = {t_first!r}")
+    if not _remaining(t_first, t_end):
+        raise ParameterError(f"t_end = {t_end!r}; expected a finite time > t = {t_first!r} "
+                             "by more than round-off (1e-12 relative)")
     if output_times is not None:
-        if isinstance(output_times, (str, bytes)) or not np.iterable(output_times):
+        if isinstance(output_times, (str, bytes, Mapping)) or not np.iterable(output_times):
             raise ParameterError(f"output_times = {output_times!r}; expected a sequence of "
                                  "numbers")
         output_times = [_number("output time", t) for t in output_times]
@@ -104,12 +116,38 @@ def _check_args(sim, t_end, output_times, checkpoint, resume, checkpoint_every,
     return t_end, times
 
 
+def _check_checkpoint_path(path) -> None:
+    if not isinstance(path, (str, os.PathLike)):
+        raise ParameterError(f"checkpoint = {path!r}; expected a file path")
+    p = Path(path)
+    if p.is_dir():
+        raise ParameterError(f"checkpoint = {str(p)!r} is a folder; expected a file path "
+                             "(e.g. its checkpoint.npz)")
+    if not p.parent.is_dir():
+        raise ParameterError(f"checkpoint = {str(p)!r}: the folder {str(p.parent)!r} does "
+                             "not exist")
+
+
+def _check_observers(observers) -> tuple:
+    from .observers import Observer
+
+    if isinstance(observers, (str, bytes)) or not np.iterable(observers):
+        raise ParameterError(f"observers = {observers!r}; expected a sequence of Observer")
+    observers = tuple(observers)
+    for i, ob in enumerate(observers):
+        if not isinstance(ob, Observer):
+            raise ParameterError(f"observers[{i}] = {ob!r}; expected an instance of "
+                                 "sphkit.observers.Observer")
+    return observers
+
+
 def run(sim, t_end, output_times=None, observers=(), checkpoint=None, resume=None,
         checkpoint_every=None, checkpoint_minutes=None) -> RunReport:
     """Run ``sim`` to ``t_end``; see :meth:`sphkit.simulation.Simulation.run`."""
     t_end, times = _check_args(sim, t_end, output_times, checkpoint, resume,
                                checkpoint_every, checkpoint_minutes)
-    sim.t_end = t_end
+    observers = _check_observers(observers)
+    sim.t_end, sim.output_times = t_end, tuple(times)
     sim._observers = tuple(observers)
     report = RunReport(scenario=sim.name, n_particles=sim.particles.n,
                        n_fixed=int(sim.particles.fixed.sum()), dim=sim.particles.dim,
@@ -168,8 +206,31 @@ def _start(sim, report, sync) -> dict:
     return c0
 
 
+def _same_run(sim, resume) -> None:
+    """Refuse a checkpoint of another run: its end time, output times and
+    components must be this run's (the resumed run must end where it would have)."""
+    from .checkpoint import comparable
+
+    m = resume.meta
+    diff = []
+    if m["t_end"] != sim.t_end:
+        diff.append(f"t_end (checkpoint {m['t_end']!r}, now {sim.t_end!r})")
+    if list(m["output_times"]) != list(sim.output_times):
+        diff.append(f"output times (checkpoint {m['output_times']}, now "
+                    f"{list(sim.output_times)})")
+    now = comparable(sim.describe())
+    for k in sorted(set(m["components"]) | set(now)):
+        if m["components"].get(k) != now.get(k):
+            diff.append(f"components.{k} (checkpoint {m['components'].get(k)!r}, now "
+                        f"{now.get(k)!r})")
+    if diff:
+        raise ParameterError(f"checkpoint {resume.path} belongs to another run: "
+                             + "; ".join(diff) + ". Resume with the same run, or start anew")
+
+
 def _resume(sim, resume, report, sync) -> dict:
     """Continue from a checkpoint: state, counters and the report so far put back."""
+    _same_run(sim, resume)
     sync.done = resume.restore(sim, report)
     sync.steps0 = sync.evals0 = 0
     sim.reset_engine()
@@ -259,5 +320,14 @@ def _finish(sim, report, wall0, sync, judge=False) -> None:
         results = [chk.evaluate(sim, report) for chk in sim.checks]
         report.checks = [r.to_dict() for r in results]
         report.status = verdict(results)
+        for ob in sim._observers:
+            ob.finish(sim, report)
+        return
+    # the run stopped: every observer still finishes (a snapshot series is
+    # closed), and one that fails there must not hide why the run stopped
     for ob in sim._observers:
-        ob.finish(sim, report)
+        try:
+            ob.finish(sim, report)
+        except Exception as exc:  # noqa: BLE001 - reported with the run's own error
+            report.error += f" (and {type(ob).__name__}.finish failed: " \
+                            f"{type(exc).__name__}: {exc})"

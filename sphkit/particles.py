@@ -118,6 +118,7 @@ class Particles:
 
     def copy(self) -> "Particles":
         """A deep copy (arrays are copied)."""
+        self._check_shapes()
         arrays = {f.name: (None if getattr(self, f.name) is None
                            else np.array(getattr(self, f.name)))
                   for f in attrs.fields(Particles) if f.name not in ("fields", "specs")}
@@ -136,10 +137,18 @@ class Particles:
             if a.shape != (n,):
                 raise ParticleError(f"{name} has shape {a.shape}; expected ({n},) "
                                     "to match x", field=name)
+        if set(self.fields) != set(self.specs):
+            odd = sorted(set(self.fields) ^ set(self.specs))
+            raise ParticleError(f"fields {odd} have values without a declaration or a "
+                                "declaration without values; add fields with add_field()",
+                                field=odd[0])
         for name, a in self.fields.items():
             if a.shape != (n,):
                 raise ParticleError(f"field {name!r} has shape {a.shape}; expected ({n},) "
                                     "to match x", field=name)
+            if a.dtype != self.specs[name].dtype:
+                raise ParticleError(f"field {name!r} holds dtype {a.dtype}; its declaration "
+                                    f"says {self.specs[name].dtype}", field=name)
 
     def validate(self, check_duplicates: bool = True) -> "Particles":
         """Check the particles can be simulated; raise :class:`ParticleError` if not.

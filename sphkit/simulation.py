@@ -11,8 +11,8 @@ from .checks import default_checks
 from .eos import EquationOfState
 from .evaluation import Derived
 from .fields import FieldSet
-from .errors import (NumericalError, ParameterError, TimestepCollapse, all_finite,
-                     did_you_mean, format_indices)
+from .errors import (NumericalError, ParameterError, ParticleError, TimestepCollapse,
+                     all_finite, did_you_mean, format_indices)
 from .hydro import hydro_forces
 from . import loop
 from .integrators import Integrator, Leapfrog
@@ -163,6 +163,8 @@ class Simulation:
     #: the counters a checkpoint saves (steps, evaluations, timestep bindings ...)
     state: RunState = attrs.field(factory=RunState, init=False)
     t_end: float = attrs.field(default=0.0, init=False)
+    #: the output times of the run going on (or last run), t_end included
+    output_times: tuple = attrs.field(default=(), init=False)
     last: Derived | None = attrs.field(default=None, init=False)
     _last_current: bool = attrs.field(default=False, init=False)
     _observers: tuple = attrs.field(default=(), init=False)
@@ -192,6 +194,8 @@ class Simulation:
         object.__setattr__(self, "_engine_note", None)
 
     def __attrs_post_init__(self):
+        if self.particles.n == 0:
+            raise ParticleError("the particles are empty; a Simulation needs at least one")
         self.particles = self.particles.copy().validate()
         if self.kernel.dim != self.particles.dim:
             raise ParameterError(f"kernel is {self.kernel.dim}D but the particles are "
@@ -279,7 +283,7 @@ class Simulation:
         object.__setattr__(p, "x", x)
         object.__setattr__(p, "v", v)
         object.__setattr__(p, "u", u)
-        if w.shape[1]:
+        if w.shape[1] or self.field_set.evolved:
             self.field_set.unpack(p, w)
         if self.boundary is not None:
             object.__setattr__(p, "fixed", self.boundary.frozen(x))
@@ -317,8 +321,9 @@ class Simulation:
         self.rhs_evals += 1
         # a diverging stage (RK substep, leapfrog predictor) must stop as a
         # NumericalError naming the particles, not as scipy's ValueError
-        _check_finite(t, x, v, u, "in a right-hand-side evaluation at stage time t "
-                      "(try a smaller timestep)",
+        first = self.steps == 0 and self.last is None
+        _check_finite(t, x, v, u, "in the initial state (before any step)" if first else
+                      "in a right-hand-side evaluation at stage time t (try a smaller timestep)",
                       {n: w[:, i] for i, n in enumerate(self.field_set.evolved)})
         eng = self._resolve_engine()
         grav = self.gravity

@@ -37,13 +37,13 @@ class Toy(Force):
     """No force; one field of each kind."""
 
     fields = (Q, Q_U, SPEED2, RHO)
-    calls: list = attrs.field(factory=list, eq=False)
+    _calls: list = attrs.field(factory=list, eq=False)   # (private: not a parameter)
 
     def acceleration(self, sim, x, v, t):
         return np.zeros_like(x)
 
     def update_fields(self, ev, fields):
-        self.calls.append(1)
+        self._calls.append(1)
         return {"q": -K * fields["q"], "q_u": ev.dudt,
                 "speed2": np.einsum("ij,ij->i", ev.v, ev.v), "rho_copy": ev.rho}
 
@@ -109,7 +109,7 @@ def test_hooks_run_once_per_evaluation():
     sim, _, _ = _tube(RK4(dt=0.005))
     toy = sim.forces[0]
     sim.run(0.02)
-    assert len(toy.calls) == sim.rhs_evals > 0
+    assert len(toy._calls) == sim.rhs_evals > 0
 
 
 def test_snapshot_carries_fields_in_their_dtypes(tmp_path):
@@ -156,8 +156,9 @@ def test_resume_refuses_other_fields(tmp_path):
     ck = tmp_path / "ck.npz"
     sim.run(0.01, checkpoint=ck)
     other, _, _ = _tube(toy=False)
-    with pytest.raises(ParameterError, match="per-particle fields"):
-        other.run(0.02, resume=load(ck))
+    with pytest.raises(ParameterError, match=r"belongs to another run: .*components.fields "
+                                              r"\(checkpoint \{'material'.*'q'"):
+        other.run(0.01, resume=load(ck))
 
 
 @pytest.mark.filterwarnings("ignore::numba.NumbaPerformanceWarning")
@@ -295,3 +296,155 @@ def test_field_owner_is_every_component_base():
 
     for base in (Kernel, EquationOfState, Viscosity, Gravity, SmoothingLength, Force):
         assert issubclass(base, FieldOwner) and base.fields == ()
+
+
+# ---------------------------------------------------------------- probe classes
+def test_an_evolved_or_derived_field_has_one_owner():
+    @attrs.define(frozen=True)
+    class Twin(Toy):
+        pass
+
+    sim, _, _ = _tube()
+    with pytest.raises(ParameterError, match=r"'q' \(evolved\) is declared by Toy and by Twin"):
+        attrs.evolve(sim, forces=(Toy(), Twin()))
+
+
+@pytest.mark.parametrize("dtype, value, match", [
+    (np.int8, 1000.0, r"expected whole numbers in \[-128, 127\]"),
+    (np.int8, np.nan, r"expected whole numbers"),
+    (np.bool_, 0.3, r"expected 0 or 1"),
+    (np.bool_, 2.0, r"expected 0 or 1"),
+    (np.float32, 1e50, r"overflows dtype float32"),
+])
+def test_derived_values_must_fit_their_dtype(dtype, value, match):
+    spec = Field("odd", "derived", dtype=dtype)
+
+    @attrs.define(frozen=True)
+    class Odd(Force):
+        fields = (spec,)
+
+        def acceleration(self, sim, x, v, t):
+            return np.zeros_like(x)
+
+        def update_fields(self, ev, fields):
+            return {"odd": np.where(np.arange(ev.rho.size) == 3, value, 1.0)}
+
+    sim, _, _ = _tube(toy=False)
+    with pytest.raises(NumericalError, match=r"Odd.update_fields: field 'odd' = .* at "
+                                             r"particle\(s\) \[3\].? " + match):
+        attrs.evolve(sim, forces=(Odd(),)).run(0.01)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"dtype": np.int32, "default": 2**40}, r"default = 1099511627776 does not fit"),
+    ({"dtype": np.uint8, "default": -1}, r"default = -1 does not fit"),
+    ({"dtype": np.int32, "default": 1.5}, r"default = 1.5 does not fit"),
+    ({"dtype": np.bool_, "default": 2}, r"default = 2 does not fit"),
+    ({"default": "abc"}, r"default = 'abc' does not fit"),
+    ({"default": True}, r"default = True; expected a number"),
+    ({"dtype": np.float16}, r"expected bool, integer, float32 or float64"),
+    ({"swift_name": 123}, r"swift_name = 123; expected a non-empty dataset name"),
+    ({"swift_name": "a/b"}, r"swift_name = 'a/b'"),
+])
+def test_declarations_refuse_what_their_dtype_cannot_hold(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        Field("f", "constant", **kwargs)
+
+
+@pytest.mark.parametrize("values, match", [
+    (["a", "b", "c", "d"], r"values of dtype <U1"),
+    ([None, 2, 2, 2], r"values of dtype object"),
+    ([0, 2**70, 0, 0], r"values of dtype object"),
+    ([1j, 2, 2, 2], r"values of dtype complex128"),
+])
+def test_field_values_refuse_non_numbers(values, match):
+    base = dict(x=np.arange(4.0), v=np.zeros(4), m=np.ones(4), u=np.ones(4), h=np.ones(4))
+    with pytest.raises(ParticleError, match=match):
+        Particles(**base, fields={MATERIAL: values})
+
+
+def test_hooks_read_fields_they_cannot_write():
+    @attrs.define(frozen=True)
+    class Writer(Toy):
+        def update_fields(self, ev, fields):
+            fields["material"][:] = 99
+            return Toy.update_fields(self, ev, fields)
+
+    sim, _, _ = _tube()
+    with pytest.raises(ValueError, match="read-only"):
+        attrs.evolve(sim, forces=(Writer(),)).run(0.01)
+
+
+@pytest.mark.parametrize("bad, match", [
+    (None, r"the rate of 'q' is NoneType of shape \(\); expected an \(126,\) array"),
+    ("abc", r"the rate of 'q' is str"),
+])
+def test_a_bad_hook_value_is_named(bad, match):
+    @attrs.define(frozen=True)
+    class Bad(Toy):
+        def update_fields(self, ev, fields):
+            out = Toy.update_fields(self, ev, fields)
+            out["q"] = bad
+            return out
+
+    sim, _, _ = _tube()
+    with pytest.raises(ParameterError, match=match):
+        attrs.evolve(sim, forces=(Bad(),)).run(0.01)
+
+
+def test_set_state_refuses_a_wrong_number_of_columns():
+    sim, _, _ = _tube()
+    x, v, u, w = sim.get_state()
+    with pytest.raises(ParameterError, match=r"w has shape \(126, 3\); expected \(126, 2\)"):
+        sim.set_state(x, v, u, np.zeros((x.shape[0], 3)))
+
+
+def test_resume_accepts_the_same_fields_in_another_order(tmp_path):
+    sim, _, _ = _tube()
+    ck = tmp_path / "ck.npz"
+    sim.run(0.01, checkpoint=ck)
+    p = _tube()[0].particles
+    reordered = Particles(x=p.x, v=p.v, m=p.m, u=p.u, h=p.h, rho=p.rho, fixed=p.fixed,
+                          fields={Q_U: p.fields["q_u"],
+                                  attrs.evolve(MATERIAL, doc="another text"):
+                                      p.fields["material"]})
+    other = attrs.evolve(_tube()[0], particles=reordered)
+    assert list(other.particles.specs) != list(sim.particles.specs)
+    other.run(0.01, resume=load(ck))                  # t_end as the checkpoint's
+
+
+def test_particles_fields_must_match_their_declarations():
+    base = dict(x=np.arange(4.0), v=np.zeros(4), m=np.ones(4), u=np.ones(4), h=np.ones(4))
+    p = Particles(**base, fields={MATERIAL: 1})
+    p.fields["zz"] = np.zeros(4)
+    with pytest.raises(ParticleError, match=r"fields \['zz'\] have values without a declaration"):
+        p.copy()
+    q = Particles(**base, fields={MATERIAL: 1})
+    q.fields["material"] = np.zeros(4)             # float64 in an int32 field
+    with pytest.raises(ParticleError, match="holds dtype float64; its declaration says int32"):
+        q.validate()
+
+
+def test_swift_writer_refuses_undeclared_or_non_finite_fields(tmp_path):
+    pytest.importorskip("h5py")
+    from sphkit.io.swift import read_swift_fields, write_swift_ics
+
+    n, units = 4, {"length": 1.0, "mass": 1.0, "time": 1.0}
+    args = (np.random.default_rng(1).random((n, 3)), np.zeros((n, 3)), np.ones(n),
+            np.full(n, 0.1), np.ones(n))
+    with pytest.raises(ParameterError, match="expected sphkit.fields.Field"):
+        write_swift_ics(tmp_path / "a.hdf5", *args, units=units, fields={"material": [0] * 4})
+    with pytest.raises(ParameterError, match=r"particles \[2\] are not valid; expected finite"):
+        write_swift_ics(tmp_path / "b.hdf5", *args, units=units,
+                        fields={Q: [1.0, 1.0, np.nan, 1.0]})
+    write_swift_ics(tmp_path / "c.hdf5", *args, units=units)
+    with pytest.raises(ParameterError, match="expected sphkit.fields.Field"):
+        read_swift_fields(tmp_path / "c.hdf5", ["material"])
+
+
+def test_nan_in_the_initial_state_is_named_as_such():
+    sim, _, _ = _tube()
+    sim.particles.fields["q"][5] = np.nan
+    with pytest.raises(NumericalError, match=r"q became non-finite at particle\(s\) \[5\] in "
+                                             r"the initial state"):
+        sim.run(0.01)

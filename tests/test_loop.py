@@ -52,3 +52,77 @@ def test_counters_are_one_run_state():
     assert back == st
     fresh = RunState.from_dict(RunState().since(0, 0))
     assert fresh.dt_min == np.inf
+
+
+def test_a_resume_refuses_another_run(tmp_path):
+    """A checkpoint resumes only the run that wrote it: the same end time, the
+    same output times and the same components."""
+    from sphkit import IdealGas
+    from sphkit.checkpoint import load
+    from sphkit.testing import Interrupt
+    import attrs
+
+    ck = tmp_path / "ck.npz"
+    sim = _sim()
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(0.004, [0.001, 0.002, 0.003], [Interrupt(output=3)], checkpoint=ck)
+    saved = load(ck)
+    with pytest.raises(ParameterError, match=r"t_end \(checkpoint 0.004, now 0.0035\)"):
+        _sim().run(0.0035, [0.001, 0.002, 0.003], resume=saved)
+    with pytest.raises(ParameterError, match=r"output times \(checkpoint"):
+        _sim().run(0.004, [0.001, 0.0035], resume=saved)
+    with pytest.raises(ParameterError, match=r"components.eos \(checkpoint"):
+        attrs.evolve(_sim(), eos=IdealGas(gamma=1.2)).run(0.004, [0.001, 0.002, 0.003],
+                                                          resume=saved)
+    r = _sim().run(0.004, [0.001, 0.002, 0.003], resume=saved)
+    assert r.status == "ok" and r.t_end == 0.004
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"checkpoint": 5}, r"checkpoint = 5; expected a file path"),
+    ({"checkpoint": "."}, r"is a folder"),
+    ({"checkpoint": "no/such/dir/ck.npz"}, r"the folder 'no/such/dir' does not exist"),
+    ({"observers": 5}, r"observers = 5; expected a sequence of Observer"),
+    ({"observers": [5]}, r"observers\[0\] = 5; expected an instance"),
+    ({"resume": "ck.npz"}, r"resume = 'ck.npz'; expected a Checkpoint"),
+    ({"output_times": {0.05: 1}}, r"expected a sequence of numbers"),
+])
+def test_run_refuses_other_arguments_before_work(tmp_path, monkeypatch, kwargs, match):
+    monkeypatch.chdir(tmp_path)
+    sim = _sim()
+    with pytest.raises(ParameterError, match=match):
+        sim.run(0.1, **kwargs)
+    assert sim.rhs_evals == 0
+
+
+def test_a_step_within_round_off_is_refused():
+    sim = _sim()
+    with pytest.raises(ParameterError, match="by more than round-off"):
+        sim.run(1e-13)
+
+
+def test_a_failing_observer_does_not_hide_why_the_run_stopped():
+    from sphkit.observers import Observer
+
+    class Both(Observer):
+        def observe(self, sim):
+            raise ValueError("observe broke")
+
+        def finish(self, sim, report):
+            raise RuntimeError("finish broke")
+
+    sim = _sim()
+    with pytest.raises(ValueError, match="observe broke") as err:
+        sim.run(0.05, observers=[Both()])
+    assert err.value.report.status == "failed"
+    assert "Both.finish failed: RuntimeError: finish broke" in err.value.report.error
+
+
+def test_an_empty_scene_is_refused():
+    from sphkit import Particles, ParticleError, Simulation
+    from sphkit.eos import IdealGas
+    from sphkit.kernels import CubicSpline
+
+    p = Particles(x=np.zeros(0), v=np.zeros(0), m=np.zeros(0), u=np.zeros(0), h=np.zeros(0))
+    with pytest.raises(ParticleError, match="the particles are empty"):
+        Simulation(particles=p, kernel=CubicSpline(dim=1), eos=IdealGas())

@@ -638,8 +638,14 @@ def write_swift_ics(path, x, v, m, h, u, *, ids=None, rho=None, material_ids=Non
             header_extra[key] = value
 
     extra_data, descr = {}, {}
+    from ..fields import Field
     for spec, values in (fields or {}).items():
+        if not isinstance(spec, Field):
+            raise ParameterError(f"fields: key {spec!r}; expected sphkit.fields.Field "
+                                 "declarations ({Field: values})")
         arr = spec.values(values, n)
+        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+            _fail(spec.name, ~np.isfinite(arr), "finite values")
         if spec.dataset == "MaterialIDs":
             if mat is not None:
                 raise ParameterError("material ids given twice: material_ids and the "
@@ -1437,6 +1443,11 @@ def read_swift_fields(path, specs) -> dict[str, np.ndarray]:
     a SWIFT file, in the file's particle order, each in its own dtype; fields
     whose dataset (:attr:`Field.dataset <sphkit.fields.Field.dataset>`) the file
     lacks are left out. ``ParticleIDs`` comes as ``"ids"`` for matching."""
+    from ..fields import Field
+    bad = [s for s in specs if not isinstance(s, Field)]
+    if bad:
+        raise ParameterError(f"read_swift_fields: {bad[0]!r}; expected sphkit.fields.Field "
+                             "declarations")
     h5py = _import_h5py()
     path = Path(path)
     try:
