@@ -15,7 +15,7 @@ from .errors import (NumericalError, ParameterError, ParticleError, ScenarioNotF
 from .integrators import (INTEGRATORS, Euler, ExplicitRK, Heun, Integrator, Leapfrog, RK4,
                           SolveIVP, get_integrator)
 from .kernels import KERNELS, CubicSpline, Kernel, QuinticSpline, WendlandC2, WendlandC4, get_kernel
-from .neighbours import Box, find_pairs
+from .pairs import Box, find_pairs
 from .observers import Observer, ProgressBar, Recorder, SnapshotObserver
 from ._threads import set_threads
 from .particles import Particles

@@ -45,7 +45,7 @@ class OpenEnds(Boundary):
     the fluid lies between. A reservoir must reach two kernel supports
     beyond an end at all times (so that the fluid's neighbours have full
     neighbourhoods of their own) plus the distance its gas flows in by the
-    end time; :class:`~plugins.sphkit_sod.shocktube.ShockTube` sizes it so.
+    end time; :class:`~plugins.sphkit_hydro.shocktube.ShockTube` sizes it so.
     """
 
     lo: float = attrs.field(validator=finite)

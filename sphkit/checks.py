@@ -17,7 +17,7 @@ documented threshold, and says ``passed`` (True / False) or ``None`` when it
 could not judge (e.g. energy with moving walls). A scene declares the checks
 that apply to it: :attr:`Simulation.checks` starts as
 :func:`default_checks` and a scenario may add its own (the shock tube adds
-:class:`sphkit_sod.shocktube.RiemannEnds`) or change a threshold.
+:class:`sphkit_hydro.shocktube.RiemannEnds`) or change a threshold.
 
 Built in (thresholds are attributes):
 

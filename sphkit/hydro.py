@@ -26,7 +26,7 @@ import functools
 
 import numpy as np
 
-from .neighbours import Pairs
+from .pairs import Pairs
 
 __all__ = ["density_sum", "hydro_forces", "pair_mean_h", "pair_sum", "pair_sum_vec",
            "ForceResult"]
@@ -97,7 +97,7 @@ def hydro_forces(kernel, pairs: Pairs, v, m, rho, p, c, h, viscosity=None,
     ----------
     kernel : Kernel
     pairs : Pairs
-        From :func:`sphkit.neighbours.find_pairs`.
+        From :func:`sphkit.pairs.find_pairs`.
     v : (N, dim) array
     m, rho, p, c, h : (N,) arrays
         Mass, density, pressure, sound speed, smoothing length.

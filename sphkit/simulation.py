@@ -6,7 +6,7 @@ from typing import Callable
 import attrs
 import numpy as np
 
-from .analysis.errors import l1_error, quadrature_weights
+from .analysis.norms import l1_error, quadrature_weights
 from .checks import default_checks
 from .eos import EquationOfState
 from .evaluation import Derived
@@ -17,7 +17,7 @@ from .hydro import hydro_forces
 from . import loop
 from .integrators import Integrator, Leapfrog
 from .kernels import Kernel
-from .neighbours import Box
+from .pairs import Box
 from .particles import Particles
 from .report import RunReport
 from .runstate import RunState

@@ -15,7 +15,7 @@ from .hydro import density_sum, pair_sum
 from .fields import FieldOwner
 from .errors import ParameterError
 from .validators import integer, positive
-from .neighbours import PairCache, Pairs, find_pairs
+from .pairs import PairCache, Pairs, find_pairs
 
 __all__ = ["SmoothingLength", "ConstantH", "AdaptiveH", "DensityResult",
            "SUPPORT_SPACINGS", "smoothing_factor_range", "expected_neighbours",
@@ -53,7 +53,7 @@ class ConstantH(SmoothingLength):
     :math:`\rho_i = \sum_j m_j W(r_{ij}, (h_i + h_j)/2)` (self term included).
     In 1D with open ends and one h the pair search is reused between
     evaluations where it provably lists the same pairs
-    (:class:`~sphkit.neighbours.PairCache`; results are bit-identical).
+    (:class:`~sphkit.pairs.PairCache`; results are bit-identical).
     """
 
     adaptive: ClassVar[bool] = False

@@ -54,7 +54,7 @@ import pytest
 from sphkit import (CFL, AdaptiveH, CubicSpline, ForceCriterion, IdealGas, Leapfrog,
                     MonaghanViscosity, Particles, Simulation, TimestepPolicy, get_scenario)
 from sphkit.hydro import hydro_forces
-from sphkit.neighbours import Box
+from sphkit.pairs import Box
 
 BOX = Box([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
 GAMMA = 5.0 / 3.0
@@ -249,7 +249,7 @@ def test_h_failures_counted_for_isolated_particle():
     and the particle fails in every right-hand side; the counter must equal
     the number of evaluations and the run must stay finite.
     """
-    from sphkit_sod.shocktube import SodShockTube
+    from sphkit_hydro.shocktube import SodShockTube
 
     sc, params = _sod()
     base = sc.build(params)

@@ -363,7 +363,7 @@ def test_relaxed_check_reads_the_relaxation_records():
     """The planets' ``relaxed`` check: a relaxation stopped at its time limit fails
     (the 50-particle planet with relax_tol = 1e-6 stops at 30 t_dyn with a residual
     7.3e-3, measured), a converged one passes, an unrelaxed table is not judged."""
-    from sphkit_planets.scenarios import Relaxed
+    from sphkit_gravity.scenarios import Relaxed
 
     ok = {"converged": True, "residual": 0.009, "t_relax": 6.0}
     stuck = {"converged": False, "residual": 0.0073, "t_relax": 30.0}

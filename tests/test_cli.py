@@ -19,7 +19,7 @@ import pytest
 
 import sphkit
 from sphkit.cli import main
-from sphkit_sod import SodShockTube
+from sphkit_hydro import SodShockTube
 
 SPHKIT = os.path.join(os.path.dirname(sys.executable), "sphkit")
 

@@ -126,8 +126,8 @@ def test_two_plugins_with_one_name_are_reported(monkeypatch, caplog):
 
     import sphkit.scenarios as scen
 
-    eps = [EntryPoint("sod", "sphkit_sod:SodShockTube", "sphkit.scenarios"),
-           EntryPoint("sod", "sphkit_sod:LiuLiuShockTube", "sphkit.scenarios")]
+    eps = [EntryPoint("sod", "sphkit_hydro:SodShockTube", "sphkit.scenarios"),
+           EntryPoint("sod", "sphkit_hydro:LiuLiuShockTube", "sphkit.scenarios")]
     monkeypatch.setattr(scen, "entry_points", lambda group: eps)
     monkeypatch.setattr(scen, "_warned", set())
     with caplog.at_level(logging.WARNING, logger="sphkit"):

@@ -25,7 +25,7 @@ from sphkit import (KERNELS, AdaptiveH, ConstantH, CubicSpline, IdealGas, Kernel
                     Leapfrog, MonaghanViscosity, ParameterError, Particles, Simulation)
 from sphkit.engine import set_threads  # noqa: E402
 from sphkit.engine.codegen import NotCompilable, scalar_source  # noqa: E402
-from sphkit.neighbours import Box  # noqa: E402
+from sphkit.pairs import Box  # noqa: E402
 
 RTOL = 1e-12
 

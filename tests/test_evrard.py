@@ -50,7 +50,7 @@ import pytest
 from sphkit import (AdaptiveH, CubicSpline, IdealGas, Leapfrog, MonaghanViscosity,
                     Simulation)
 from sphkit.gravity import DirectGravity
-from sphkit_planets.evrard import evrard_particles
+from sphkit_gravity.evrard import evrard_particles
 
 E_POT0 = -2.0 / 3.0
 U0 = 0.05

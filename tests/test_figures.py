@@ -22,10 +22,10 @@ def captured(monkeypatch):
         figs.append(fig)
         return path
 
-    import sphkit_planets.figures
+    import sphkit_gravity.figures
 
     monkeypatch.setattr(sphkit.plotting, "save_figure", keep)
-    monkeypatch.setattr(sphkit_planets.figures, "save_figure", keep)
+    monkeypatch.setattr(sphkit_gravity.figures, "save_figure", keep)
     yield figs
     import matplotlib.pyplot as plt
     for f in figs:
@@ -65,7 +65,7 @@ def test_shock_tube_legend_covers_no_particle(captured, tmp_path):
 
 
 def test_collision_snapshots_have_axis_labels(captured, tmp_path):
-    from sphkit_planets.figures import snapshot_figure
+    from sphkit_gravity.figures import snapshot_figure
 
     rng = np.random.default_rng(7)             # seed 7
     print("seed 7")

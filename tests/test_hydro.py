@@ -15,7 +15,7 @@ from sphkit.eos import IdealGas
 from sphkit.hydro import density_sum, hydro_forces
 from sphkit.kernels import KERNELS, CubicSpline, get_kernel
 from sphkit.errors import ParameterError
-from sphkit.neighbours import Box, PairCache, Pairs, find_pairs
+from sphkit.pairs import Box, PairCache, Pairs, find_pairs
 from sphkit.smoothing import AdaptiveH, ConstantH
 from sphkit.viscosity import MonaghanViscosity
 

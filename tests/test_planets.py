@@ -19,12 +19,12 @@ from sphkit import IdealGas
 from sphkit.errors import ParameterError, ParticleError
 from sphkit.gravity import DirectGravity
 
-from sphkit_planets.cache import CACHE_STATS, PlanetSpec, build_planet, planet_cache_dir
-from sphkit_planets.collision import approach_orbit, escape_speed, place_bodies
-from sphkit_planets.planet import (central_density, enclosed_mass, half_mass_radius,
+from sphkit_gravity.cache import CACHE_STATS, PlanetSpec, build_planet, planet_cache_dir
+from sphkit_gravity.collision import approach_orbit, escape_speed, place_bodies
+from sphkit_gravity.planet import (central_density, enclosed_mass, half_mass_radius,
                                    place_particles, planet_simulation, polytrope_K,
                                    polytrope_density, radius_of_mass_fraction)
-from sphkit_planets.table import read_columns, read_table, write_table
+from sphkit_gravity.table import read_columns, read_table, write_table
 
 SEED = 20240611
 
@@ -61,7 +61,7 @@ def test_profile_reference_numbers():
     mass = np.trapezoid(4 * np.pi * r**2 * polytrope_density(r), r)
     assert mass == pytest.approx(1.0, rel=1e-6)
     # SI: K = 2.0767e5 m^5 kg^-1 s^-2 and rho_c = 4363 kg/m^3 for Jupiter
-    from sphkit_planets.planet import G_SI, M_JUPITER, R_JUPITER
+    from sphkit_gravity.planet import G_SI, M_JUPITER, R_JUPITER
     assert polytrope_K(R_JUPITER, G_SI) == pytest.approx(2.0767e5, rel=1e-3)
     assert central_density(M_JUPITER, R_JUPITER) == pytest.approx(4363, rel=1e-3)
 
@@ -353,7 +353,7 @@ def test_table_empty_and_duplicates(tmp_path):
 # ---------------------------------------------------------------------- scenarios
 def test_scenarios_resolve_units():
     from sphkit.scenarios import get_scenario
-    from sphkit_planets.planet import M_JUPITER, R_JUPITER
+    from sphkit_gravity.planet import M_JUPITER, R_JUPITER
 
     sc = get_scenario("planet-collision")
     p = sc.resolve({})
@@ -407,6 +407,6 @@ def test_planet_scenario_from_a_table(tmp_path):
 def test_gravity_help_states_the_real_auto_threshold():
     """The planets' `gravity` help text quotes sphkit.gravity.DIRECT_BELOW (not imported there)."""
     from sphkit.gravity import DIRECT_BELOW
-    from sphkit_planets import PlanetScenario
+    from sphkit_gravity import PlanetScenario
 
     assert f"below {DIRECT_BELOW} particles" in PlanetScenario.params["gravity"].help

@@ -27,13 +27,13 @@ from sphkit.errors import SphkitError
 SPHKIT = os.path.join(os.path.dirname(sys.executable), "sphkit")
 
 MYTUBE = textwrap.dedent('''
-    """A third party's scenarios: one built on sphkit_sod, one on sphkit alone."""
+    """A third party's scenarios: one built on sphkit_hydro, one on sphkit alone."""
     import attrs
     import numpy as np
 
     from sphkit import Box, IdealGas, Particles, Scenario, Simulation, get_kernel
     from sphkit.scenarios import Param
-    from sphkit_sod import ShockTube
+    from sphkit_hydro import ShockTube
 
     _NEW = dict(preset="sod", x_min=-0.5, x_max=0.5, n_left=64, h=0.0,
                 integrator="leapfrog", dt=0.0, t_end=0.1, n_outputs=2)

@@ -6,7 +6,7 @@ import pytest
 
 from sphkit.analysis.remnant import largest_remnant
 from sphkit.errors import ParameterError
-from sphkit_planets.planet import place_particles, polytrope_density
+from sphkit_gravity.planet import place_particles, polytrope_density
 
 SEED = 20240611
 

@@ -176,7 +176,7 @@ def test_an_undeclared_result_metric_stops_the_study_at_the_first_case(tmp_path,
                                                                        monkeypatch):
     """A scenario whose study_results are not declared in advance: a metric none of its
     cases gives stops the study after the first finished case, not after all of them."""
-    from sphkit_sod import SodShockTube
+    from sphkit_hydro import SodShockTube
 
     monkeypatch.setattr(SodShockTube, "study_results",
                         lambda self, params, directory: {"front_speed": 1.0})

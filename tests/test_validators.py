@@ -27,9 +27,9 @@ from sphkit.timestep import Constraint, TimestepPolicy
 from sphkit.viscosity import Viscosity
 
 import sphkit.gravity.tree  # noqa: F401  (defines TreeGravity)
-import sphkit_planets  # noqa: F401  (the plugins' components: RotatingDamping, ...)
-import sphkit_sod  # noqa: F401
-from sphkit_planets.cache import PlanetSpec
+import sphkit_gravity  # noqa: F401  (the plugins' components: RotatingDamping, ...)
+import sphkit_hydro  # noqa: F401
+from sphkit_gravity.cache import PlanetSpec
 
 ROLES = (Kernel, EquationOfState, Viscosity, SmoothingLength, Integrator, Constraint,
          Gravity, Force, Boundary)
@@ -53,7 +53,7 @@ def _subclasses(cls):
 def component_classes():
     found = {c for role in ROLES for c in _subclasses(role)} | {TimestepPolicy, PlanetSpec}
     return sorted((c for c in found if attrs.has(c) and not inspect.isabstract(c)
-                   and c.__module__.split(".")[0] in ("sphkit", "sphkit_sod", "sphkit_planets")),
+                   and c.__module__.split(".")[0] in ("sphkit", "sphkit_hydro", "sphkit_gravity")),
                   key=lambda c: (c.__module__, c.__name__))
 
 

@@ -82,7 +82,7 @@ def test_sedov_shock_judges_every_output_once_resolved():
     from types import SimpleNamespace
 
     from sphkit import Particles
-    from sphkit_sod.sedov import SedovShock
+    from sphkit_hydro.sedov import SedovShock
 
     sc = get_scenario("sedov")
     params = sc.resolve({"n": 64})

@@ -1,7 +1,7 @@
 r"""The compiled engine: neighbour lists, fused density/h and force loops, threads.
 
 A :class:`~sphkit.Simulation` evaluates its right-hand side either on the
-numpy reference path (:mod:`sphkit.neighbours`, :mod:`sphkit.hydro`,
+numpy reference path (:mod:`sphkit.pairs`, :mod:`sphkit.hydro`,
 :class:`sphkit.smoothing.AdaptiveH`) or here, with the same equations:
 
 - **neighbours** (:mod:`sphkit.engine.neighbours`): per-particle lists in
@@ -427,12 +427,12 @@ class CompiledEngine:
                 and float(self.kernel.support) >= 2.0)
 
     def pairs(self):
-        """The interacting pairs (i < j, original indices) as :class:`sphkit.neighbours.Pairs`.
+        """The interacting pairs (i < j, original indices) as :class:`sphkit.pairs.Pairs`.
 
         For components that need a pair list (a gravity solver with its own
         grad-h correction); costs O(pairs) memory.
         """
-        from ..neighbours import Pairs, _separation
+        from ..pairs import Pairs, _separation
 
         L = self.lists
         s = self._s

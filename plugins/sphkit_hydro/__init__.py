@@ -1,4 +1,5 @@
-"""Shock-tube scenarios for sphkit: the course report's tube, Sod's, any Riemann problem.
+"""Hydrodynamics test problems for sphkit: shock tubes (any Riemann problem, Noh's
+implosion among the presets), the Sedov-Taylor blast and the Tait pulse.
 
 Registered through the ``sphkit.scenarios`` entry-point group:
 

@@ -1,4 +1,5 @@
-"""Jupiter-like planets for sphkit: the n = 1 polytrope, relaxation, collisions.
+"""Self-gravitating scenes for sphkit: Jupiter-like planets (the n = 1 polytrope,
+relaxation), their collisions, and the Evrard collapse.
 
 Registered through the ``sphkit.scenarios`` entry-point group:
 
@@ -7,7 +8,9 @@ Registered through the ``sphkit.scenarios`` entry-point group:
 * ``planet-collision`` -- two relaxed, spinning planets on the Kepler orbit
   that reaches contact at the requested speed and impact parameter (default:
   the course report's showcase, two rotating Jupiters of 600 particles in a
-  glancing collision).
+  glancing collision);
+* ``evrard`` -- the adiabatic collapse of a cold gas sphere (:mod:`.evrard`),
+  against its energy history.
 
 Modules: :mod:`.planet` (profile, placement, relaxation), :mod:`.cache`
 (relaxed planets on disk), :mod:`.collision` (the two-body orbit),

@@ -44,7 +44,7 @@ force residual is dominated by particle noise and misses a slow, coherent
 contraction of the outer layers -- after at least ``t_min`` dynamical times,
 or at ``t_max`` (the result then says ``converged = False``). The velocities are
 finally set exactly to :math:`\boldsymbol\Omega\times\mathbf x` and
-``u = K rho`` from the SPH density. Caching: :mod:`sphkit_planets.cache`.
+``u = K rho`` from the SPH density. Caching: :mod:`sphkit_gravity.cache`.
 """
 from __future__ import annotations
 
