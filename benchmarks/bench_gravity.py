@@ -6,7 +6,7 @@ Usage::
     python benchmarks/bench_gravity.py --quick    # N = 1e3 ... 1e4
     python benchmarks/bench_gravity.py --sizes 1000 5000 --budget 30
 
-Particles: the n = 1 polytrope planet of tests/test_gravity.py (G = M = R =
+Particles: the n = 1 polytrope planet of tests/gravity/test_gravity.py (G = M = R =
 1, h = 1.2 (m/rho)^(1/3)), fixed seed. For each N the table gives the
 seconds per evaluation of ``accelerations`` (best of a few repeats), the
 tree's 99th-percentile and largest per-particle relative force error

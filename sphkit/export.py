@@ -18,7 +18,7 @@ them as VTU files with a PVD for ParaView, and runs the scene's analysis
 and figures (a collision's remnant, ejecta and spin in ``analysis.json``).
 
 SWIFT is not installed here: the format is checked by round trips through
-h5py and swiftsimio (``tests/test_swift_io.py``, ``tests/test_export.py``),
+h5py and swiftsimio (``tests/io/test_swift_io.py``, ``tests/test_export.py``),
 not by a SWIFT run. ``pip install 'sphkit[swift]'`` brings h5py and
 swiftsimio.
 """

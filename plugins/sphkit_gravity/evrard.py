@@ -8,7 +8,7 @@ stretched radially so that the k-th particle by radius sits at
 :math:`r = \sqrt{(k + 1/2)/N}` (the discrete M(<r) = r^2); no random
 numbers. Cubic spline, AdaptiveH, Monaghan viscosity (alpha 1, beta 2),
 self-gravity with the softening following h and its grad-h terms, leapfrog
-with the adaptive step. ``tests/test_evrard.py`` checks its energies against
+with the adaptive step. ``tests/plugins/gravity/test_evrard.py`` checks its energies against
 the published collapse; it is also a case of ``sphkit check``.
 """
 from __future__ import annotations

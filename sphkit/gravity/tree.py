@@ -55,7 +55,7 @@ cubic-spline softening of :class:`sphkit.gravity.DirectGravity` (mean of
 2007), self-pair excluded from force and potential alike. Tree and direct sum
 therefore differ only by the truncated multipole expansion (and, by
 default, its single-precision rounding, below). On a
-10^4-particle n = 1 polytrope with quadrupoles (tests/test_gravity.py) the
+10^4-particle n = 1 polytrope with quadrupoles (tests/gravity/test_gravity.py) the
 worst per-particle relative force error, reached near the centre where the
 net force vanishes, is 5.2e-3 at the default ``theta = 0.6`` (1.5e-3 at
 the 99th percentile, 2.0e-4 median); 1.4e-3 (5.5e-4) at theta = 0.45 and

@@ -35,7 +35,7 @@ source and documentation of SWIFT 2026.04 (the master branch at commit
   every snapshot, so the sphkit metadata written there survives a SWIFT run).
 
 The files are checked by round trips through h5py and swiftsimio 12.4
-(``tests/test_swift_io.py``).
+(``tests/io/test_swift_io.py``).
 
 h5py and swiftsimio are optional: install them with
 ``pip install 'sphkit[swift]'`` (or ``pip install h5py swiftsimio``).

@@ -529,7 +529,7 @@ GOLDEN = os.path.join(os.path.dirname(__file__), "data", "swift")
 ])
 def test_parameter_file_text_is_pinned(tmp_path, name, kwargs):
     """The whole text, byte for byte, as the writer gave it before it was written from
-    a table (tests/data/swift/): every section, conditional key, comment and header line."""
+    a table (tests/io/data/swift/): every section, conditional key, comment and header line."""
     path = write_swift_parameters(tmp_path / name, **kwargs)
     with open(os.path.join(GOLDEN, name), "rb") as f:
         assert path.read_bytes() == f.read()

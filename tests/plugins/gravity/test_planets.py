@@ -1,6 +1,6 @@
 """Jupiter-like planets: profile, placement, relaxation, cache, equilibrium, orbit,
 collision conservation, rotation, tables, the scenarios (remnant analysis:
-tests/test_remnant.py).
+tests/analysis/test_remnant.py).
 
 Reference numbers (shared/VERIFY.md, n = 1 polytrope in G = M = R = 1):
 K = 2/pi, rho_c = pi/4, W = -3/4, U = 1/4; half the mass inside 0.6066 R,
