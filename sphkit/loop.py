@@ -65,13 +65,17 @@ class SyncPoints:
 
 
 def _number(name, value, *, positive=False) -> float:
+    from .validators import show
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ParameterError(f"{name} = {value!r}; expected a number")
-    value = float(value)
-    if not np.isfinite(value) or (positive and not value > 0):
-        raise ParameterError(f"{name} = {value!r}; expected a finite number"
+        raise ParameterError(f"{name} = {show(value)}; expected a number")
+    try:
+        f = float(value)
+    except OverflowError:   # 10**400, a Fraction of huge integers
+        f = np.inf
+    if not np.isfinite(f) or (positive and not f > 0):
+        raise ParameterError(f"{name} = {show(value)}; expected a finite number"
                              + (" > 0" if positive else ""))
-    return value
+    return f
 
 
 def _check_args(sim, t_end, output_times, checkpoint, resume, checkpoint_every,

@@ -228,3 +228,142 @@ def test_compiled_engine_arguments(kwargs, match):
     with pytest.raises(ParameterError, match=match):
         CompiledEngine(sphkit.CubicSpline(3), sphkit.MonaghanViscosity(), sphkit.AdaptiveH(),
                        **kwargs)
+
+
+# ------------------------------------------- real numbers converted, huge ones refused
+from decimal import Decimal  # noqa: E402
+from fractions import Fraction  # noqa: E402
+
+HUGE = 10**400
+
+
+def _is_int_field(f):
+    return "int" in str(f.type) and "float" not in str(f.type)
+
+
+def conversion_cases():
+    for cls in component_classes():
+        obj = cls(**REQUIRED.get(cls.__name__, {}))
+        for f in numeric_fields(cls):
+            name = f"{cls.__name__}.{f.name}"
+            value = getattr(obj, f.name)
+            if name in PENDING or not isinstance(value, (int, float)) or isinstance(value, bool):
+                continue
+            if _is_int_field(f):
+                given = {"np.int64": np.int64(value), "np.uint32": np.uint32(value)}
+            elif math.isfinite(value):
+                given = {"Fraction": Fraction(value), "Decimal": Decimal(repr(value)),
+                         "np.float64": np.float64(value)}
+                if value.is_integer():
+                    given["int"] = int(value)
+            else:
+                given = {"np.float64": np.float64(value)}
+            for label, v in given.items():
+                yield pytest.param(cls, f.name, v, value, id=f"{name}-{label}")
+
+
+@pytest.mark.parametrize("cls, field, given, value", list(conversion_cases()))
+def test_numeric_fields_hold_plain_floats_and_ints(cls, field, given, value):
+    obj = cls(**{**REQUIRED.get(cls.__name__, {}), field: given})
+    got = getattr(obj, field)
+    assert type(got) is type(value) and got == value, (given, got)
+
+
+def huge_cases():
+    for cls in component_classes():
+        for f in numeric_fields(cls):
+            name = f"{cls.__name__}.{f.name}"
+            if name in PENDING:
+                continue
+            for label, v in (("10**400", HUGE), ("-10**400", -HUGE),
+                             ("Fraction", Fraction(HUGE, 3))):
+                yield pytest.param(cls, f.name, v, id=f"{name}-{label}")
+
+
+@pytest.mark.parametrize("cls, field, value", list(huge_cases()))
+def test_huge_numbers_refused_by_name(cls, field, value):
+    with pytest.raises(ParameterError) as info:
+        cls(**{**REQUIRED.get(cls.__name__, {}), field: value})
+    msg = str(info.value)
+    assert msg.startswith(f"{cls.__name__}.{field} = ") and "expected" in msg, msg
+    assert "digits" in msg and len(msg) < 300, msg       # the value abbreviated
+
+
+def test_check_functions_convert_and_bound_real_numbers():
+    assert type(V.check_number("x", Fraction(7, 5), gt=1)) is float
+    assert V.check_number("x", Fraction(7, 5), gt=1) == 1.4
+    assert V.check_number("x", Decimal("1.4"), gt=1) == 1.4
+    assert V.check_number("x", Fraction(1, HUGE), ge=0) == 0.0
+    assert V.check_number("x", math.inf, gt=0, finite=False) == math.inf
+    assert V.check_number("x", Decimal("Infinity"), gt=0, finite=False) == math.inf
+    with pytest.raises(ParameterError, match=r"x = 100000\.\.\.0000 \(401 digits\); expected a "
+                                             r"number > 1 that fits a float"):
+        V.check_number("x", HUGE, gt=1)
+    with pytest.raises(ParameterError, match=r"x = -100000\.\.\.0000 \(401 digits\).*fits a "
+                                             r"float"):
+        V.check_number("x", -HUGE, gt=0, finite=False)     # not -inf: too large
+    with pytest.raises(ParameterError, match=r"x = Decimal\('1E\+400'\).*fits a float"):
+        V.check_number("x", Decimal("1e400"), gt=0, finite=False)
+    with pytest.raises(ParameterError, match=r"x = Decimal\('sNaN'\); expected > 0 "
+                                             r"\(a finite number\)"):
+        V.check_number("x", Decimal("sNaN"), gt=0)
+    with pytest.raises(ParameterError, match=r"x = <an int of about 5001 digits>"):
+        V.check_number("x", 10**5000, gt=0)                 # beyond str()'s digit limit
+    with pytest.raises(ParameterError, match=r"n = 100000\.\.\.0000 \(401 digits\); expected an "
+                                             r"integer >= 1 that fits 64 bits"):
+        V.check_integer("n", HUGE, min=1)
+    assert V.check_integer("n", 2**63 - 1) == 2**63 - 1
+    with pytest.raises(ParameterError, match="fits 64 bits"):
+        V.check_integer("n", -2**63 - 1)
+    with pytest.raises(ParameterError, match=r"n = Decimal\('3'\); expected an integer"):
+        V.check_integer("n", Decimal("3"))
+    with pytest.raises(ParameterError, match=r"n = Fraction\(3, 1\); expected an integer"):
+        V.check_integer("n", Fraction(3))
+    with pytest.raises(ParameterError, match=r"x = True; expected a number > 0"):
+        V.check_number("x", True, gt=0)
+
+
+def test_toy_fields_converted():
+    t = Toy(a=Fraction(3, 2), b=np.float32(0.5), c=Decimal("-2.5"), d=1, n=np.int32(7),
+            o=Fraction(1, 4), w=np.float64(math.inf))
+    got = (t.a, t.b, t.c, t.d, t.n, t.o, t.w)
+    assert got == (1.5, 0.5, -2.5, 1.0, 7, 0.25, math.inf)
+    assert [type(v) for v in got] == [float] * 4 + [int] + [float] * 2
+
+
+def test_fraction_parameters_run_like_floats():
+    """Fractions given to the EoS, the viscosity, the smoothing and the integrator run the
+    numpy path to the same particles as the floats they equal (they crashed it before)."""
+    from sphkit import get_scenario
+    from sphkit.eos import IdealGas
+    from sphkit.integrators import Leapfrog
+    from sphkit.smoothing import AdaptiveH
+    from sphkit.viscosity import MonaghanViscosity
+    sc = get_scenario("sod")
+    base = sc.build(sc.resolve({"n_left": 64}))
+
+    def run(**kw):
+        s = attrs.evolve(base, engine="numpy", **kw)
+        s.run(0.004)
+        return s.particles
+    a = run(eos=IdealGas(gamma=1.4), viscosity=MonaghanViscosity(alpha=1.0, beta=2.0),
+            smoothing=AdaptiveH(eta=1.2), integrator=Leapfrog(dt=0.0005))
+    b = run(eos=IdealGas(gamma=Fraction(7, 5)),
+            viscosity=MonaghanViscosity(alpha=Fraction(1), beta=Fraction(2)),
+            smoothing=AdaptiveH(eta=Fraction(6, 5)), integrator=Leapfrog(dt=Fraction(1, 2000)))
+    for k in ("x", "v", "u", "h"):
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k
+
+
+@pytest.mark.parametrize("args, match", [
+    ((HUGE,), r"t_end = 100000\.\.\.0000 \(401 digits\); expected a finite number"),
+    ((0.002, [HUGE]), r"output time = 100000\.\.\.0000 \(401 digits\); expected a finite"),
+    ((Fraction(HUGE, 7),), r"t_end = Fraction\(\d+\.\.\.\d+ \(401 digits\), 7\); expected"),
+])
+def test_run_refuses_huge_times(args, match):
+    from sphkit import get_scenario
+    sc = get_scenario("sod")
+    sim = sc.build(sc.resolve({"n_left": 64}))
+    with pytest.raises(ParameterError, match=match):
+        sim.run(*args)
+    assert sim.steps == 0
