@@ -181,14 +181,41 @@ def _default_constraints():
     return (CFL(), ForceCriterion())
 
 
+def _constraints(value) -> tuple:
+    """Converter: the policy's constraints as a tuple of :class:`Constraint` instances.
+
+    One constraint, not in a list, is refused with the hint to list it
+    (``constraints=[CFL()]``); so is a class given for an instance.
+    """
+    name = "TimestepPolicy.constraints"
+    if isinstance(value, Constraint):
+        raise ParameterError(f"{name} = {value!r}; expected a list of timestep constraints: "
+                             f"give a list: constraints=[{type(value).__name__}()]")
+    if isinstance(value, (str, bytes)) or not np.iterable(value):
+        raise ParameterError(f"{name} = {value!r}; expected a list of timestep constraints, "
+                             "e.g. constraints=[CFL(), ForceCriterion()]")
+    value = tuple(value)
+    for i, c in enumerate(value):
+        if not isinstance(c, Constraint):
+            kind = "class" if isinstance(c, type) else type(c).__name__
+            article = "an" if kind[0].lower() in "aeiou" else "a"
+            hint = ", e.g. CFL()"
+            if isinstance(c, type) and issubclass(c, Constraint):
+                hint = f" (an instance: {c.__name__}())"
+            raise ParameterError(f"{name}[{i}] = {c!r} ({article} {kind}); expected a "
+                                 f"timestep Constraint{hint}")
+    return value
+
+
 @attrs.define(frozen=True)
 class TimestepPolicy:
     """The smallest of several named constraints, within ``[dt_min, dt_max]``.
 
     Parameters
     ----------
-    constraints : tuple of Constraint
-        Default: CFL (C = 0.3) and the force criterion (C = 0.25).
+    constraints : list or tuple of Constraint
+        Default: CFL (C = 0.3) and the force criterion (C = 0.25). Kept as
+        a tuple; anything but Constraint instances is refused.
     dt_max : float
         Upper bound (``inf`` by default).
     dt_min : float
@@ -196,7 +223,7 @@ class TimestepPolicy:
         :class:`~sphkit.errors.TimestepCollapse`. Default 1e-12.
     """
 
-    constraints: tuple = attrs.field(factory=_default_constraints, converter=tuple)
+    constraints: tuple = attrs.field(factory=_default_constraints, converter=_constraints)
     dt_max: float = attrs.field(default=np.inf, validator=number(gt=0, finite=False))
     dt_min: float = attrs.field(default=1e-12, validator=number(ge=0))
 
