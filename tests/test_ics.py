@@ -143,3 +143,95 @@ def test_stretched_sphere_follows_the_mass_profile():
 def test_bad_arguments(call, match):
     with pytest.raises(ParameterError, match=match):
         call()
+
+
+NAN = float("nan")
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: ics.lattice_points(0), r"lattice_points: n = 0; expected an integer >= 1"),
+    (lambda: ics.lattice_points(-5), r"lattice_points: n = -5; expected an integer >= 1"),
+    (lambda: ics.lattice_points(2.5), r"lattice_points: n = 2\.5; expected an integer"),
+    (lambda: ics.lattice_points(NAN), r"lattice_points: n = nan; expected an integer"),
+    (lambda: ics.lattice_points("10"), r"lattice_points: n = '10'; expected an integer"),
+    (lambda: ics.lattice_sphere(1), r"lattice_sphere: n_target = 1 leaves no lattice point "
+                                    r"inside the sphere; expected an integer >= 3"),
+    (lambda: ics.lattice_sphere(2), r"n_target = 2 leaves no lattice point"),
+    (lambda: ics.lattice_axis(3, 0.1, start=0.5), r"lattice_axis: start = 0\.5; expected an "
+                                                  r"integer"),
+    (lambda: ics.lattice_axis(3, 0.1, start="a"), r"lattice_axis: start = 'a'; expected an "
+                                                  r"integer"),
+    (lambda: ics.lattice_axis(3, 0.1, lo=NAN), r"lattice_axis: lo = nan; expected a finite"),
+    (lambda: ics.lattice_axis(3, 0.1, lo="1"), r"lattice_axis: lo = '1'; expected a number"),
+    (lambda: ics.cubic_lattice([np.arange(2.0)] * 4), r"cubic_lattice: 4 axes; expected 1, 2 "
+                                                      r"or 3"),
+    (lambda: ics.cubic_lattice([np.arange(2.0)] * 2, dim=3),
+     r"cubic_lattice: dim = 3 but 2 axes given"),
+    (lambda: ics.cubic_lattice(np.zeros((2, 3))), r"cubic_lattice: axes of shape \(2, 3\); "
+                                                  r"expected one 1-D array .* or a list"),
+    (lambda: ics.cubic_lattice(np.array([]), 2), r"cubic_lattice: axis 0 is empty"),
+    (lambda: ics.cubic_lattice([np.arange(2.0), np.zeros((2, 2))]),
+     r"cubic_lattice: axis 1 has shape \(2, 2\); expected a 1-D array"),
+    (lambda: ics.cubic_lattice([np.arange(2.0), np.array([0.0, NAN])]),
+     r"cubic_lattice: axis 1 holds non-finite"),
+    (lambda: ics.cubic_lattice(np.array(["a", "b"]), 2),
+     r"cubic_lattice: axis 0 of dtype <U1; expected numbers"),
+    (lambda: ics.cubic_lattice(np.arange(3.0), 4), r"cubic_lattice: dim = 4; expected an "
+                                                   r"integer 1 <= value <= 3|dim = 4"),
+    (lambda: ics.inside_sphere(np.zeros((3, 3)), -1), r"inside_sphere: radius = -1; "
+                                                      r"expected > 0"),
+    (lambda: ics.inside_sphere(np.zeros((3, 3)), NAN), r"inside_sphere: radius = nan"),
+    (lambda: ics.inside_sphere(np.zeros((3, 3)), "1"), r"inside_sphere: radius = '1'; "
+                                                       r"expected a number"),
+    (lambda: ics.jitter(np.zeros((3, 3)), 0.1, "a"), r"jitter: seed = 'a'; expected an "
+                                                     r"integer >= 0 or a numpy Generator"),
+    (lambda: ics.jitter(np.zeros((3, 3)), 0.1, 1.5), r"jitter: seed = 1\.5; expected an "
+                                                     r"integer >= 0"),
+    (lambda: ics.jitter(np.zeros((3, 3)), 0.1, -1), r"jitter: seed = -1; expected an "
+                                                    r"integer >= 0"),
+    (lambda: ics.jitter(np.zeros((3, 3)), 0.1, None), r"jitter: seed = None; expected an "
+                                                      r"integer >= 0 .*fixed seed"),
+    (lambda: ics.jitter(np.zeros((3, 3)), 0.1, True), r"jitter: seed = True"),
+    (lambda: ics.stretched_sphere(np.ones((2, 3)), 3), r"stretched_sphere: radius_of_fraction "
+                                                       r"= 3; expected a callable"),
+    (lambda: ics.stretched_sphere(np.ones((2, 3)), lambda f: f * NAN),
+     r"stretched_sphere: radius_of_fraction gave non-finite or negative radii"),
+    (lambda: ics.stretched_sphere(np.ones((2, 3)), lambda f: f[:1]),
+     r"stretched_sphere: radius_of_fraction gave shape \(1,\); expected \(2,\)"),
+])
+def test_bad_arguments_refused(call, match):
+    with pytest.raises(ParameterError, match=match):
+        call()
+
+
+def test_cubic_lattice_numbers_list_is_one_axis():
+    """A plain list of numbers is one axis, repeated dim times (it was taken as dim
+    scalar axes: one point)."""
+    x = ics.cubic_lattice([0.0, 1.0], 2)
+    np.testing.assert_array_equal(x, [[0, 0], [0, 1], [1, 0], [1, 1]])
+    assert ics.cubic_lattice([0.0, 1.0]).shape == (8, 3)
+    np.testing.assert_array_equal(ics.cubic_lattice([np.arange(2.0), np.arange(3.0)], dim=2),
+                                  ics.cubic_lattice([np.arange(2.0), np.arange(3.0)]))
+
+
+def test_lattice_sphere_smallest():
+    x, a = ics.lattice_sphere(3)
+    assert len(x) == 8 and np.all(np.linalg.norm(x, axis=1) < 1.0)
+
+
+def test_stretched_sphere_point_at_the_origin_stays_there():
+    x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    y, r = ics.stretched_sphere(x, np.sqrt)
+    assert np.all(np.isfinite(y)) and np.all(np.isfinite(r))
+    np.testing.assert_array_equal(y[0], [0.0, 0.0, 0.0])
+    assert r[0] == 0.0
+    # the others as before: the k-th innermost at sqrt((k + 1/2)/n), directions kept
+    np.testing.assert_allclose(r[1:], np.sqrt([2.5 / 3, 1.5 / 3]), rtol=1e-15)
+    np.testing.assert_allclose(y[1:], [[np.sqrt(2.5 / 3), 0, 0], [0, np.sqrt(1.5 / 3), 0]],
+                               rtol=1e-15)
+
+
+def test_lattice_axis_start_and_lo_numpy_scalars():
+    np.testing.assert_array_equal(ics.lattice_axis(np.int64(3), 0.5, start=np.int64(-1),
+                                                   lo=np.float64(1.0)),
+                                  [0.75, 1.25, 1.75])
