@@ -122,7 +122,7 @@ def lattice_points(n: int, lattice: str = "hcp"):
     the centre and ties in radius break. Returns ``(points, cell_volume)``.
     """
     n = check_integer("lattice_points: n", n, min=1)
-    vcell = LATTICES[check_choice("lattice", lattice, LATTICES)]
+    vcell = LATTICES[check_choice("lattice_points: lattice", lattice, LATTICES)]
     r_need = (3.0 * n * vcell / (4.0 * np.pi))**(1 / 3) + 2.0
     k = int(np.ceil(r_need / 0.8)) + 1
     i, j, l = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), np.arange(-k, k + 1),
