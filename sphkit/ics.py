@@ -97,7 +97,7 @@ def cubic_lattice(axes: np.ndarray | Sequence[np.ndarray], dim: int | None = Non
 
 
 def _axis(i: int, a) -> np.ndarray:
-    """Axis ``i`` of :func:`cubic_lattice` as a 1-D float array of finite numbers."""
+    """Axis ``i`` of :func:`cubic_lattice` as a 1-D array of finite numbers (its dtype kept)."""
     arr = np.asarray(a)
     if arr.ndim != 1:
         raise ParameterError(f"cubic_lattice: axis {i} has shape {arr.shape}; expected a 1-D "

@@ -14,9 +14,10 @@ an integer's). A real number of another kind (a numpy scalar, a
 float is meant) is converted: the field holds a plain ``float`` (``int`` for
 an integer field), so the numpy and compiled paths never meet a Fraction.
 A number too large for a float (``10**400``) or an integer too large for 64
-bits is refused, its digits abbreviated in the message. The same checks are available as functions for values that
-are not attrs fields (:func:`check_number`, :func:`check_integer`,
-:func:`check_choice`), with ``where`` naming the value in the message.
+bits is refused, its digits abbreviated in the message. The same checks are
+available as functions for values that are not attrs fields
+(:func:`check_number`, :func:`check_integer`, :func:`check_choice`), with
+``where`` naming the value in the message.
 
 >>> import attrs
 >>> @attrs.define
@@ -196,10 +197,10 @@ def _store(instance, attribute, value, converted):
 
     A validator cannot return a value, so it sets the attribute itself
     (``object.__setattr__``: frozen and slotted classes too). It runs in
-    ``__init__`` (and so in :func:`attrs.evolve`); a later assignment to a
-    mutable class's field is validated but keeps what was assigned, so a
-    field assigned after construction takes :func:`to_float` as its
-    converter too.
+    ``__init__`` (and so in :func:`attrs.evolve`). A later assignment to a
+    mutable class's field is validated but stores what was assigned (attrs
+    sets the value after its validators ran): a field meant to be assigned
+    after construction needs ``converter=to_float()`` as well.
     """
     if type(value) is not type(converted):
         try:
