@@ -114,6 +114,29 @@ def export_swift(name, overrides=None, out=None) -> dict:
     return {**meta, "dir": out_dir, "ics": ics, "params_file": yml}
 
 
+def _check_snapshot(s) -> None:
+    """A snapshot sphkit can judge: a time, and finite gas fields (named otherwise)."""
+    from .errors import format_indices
+
+    if s.get("time") is None or not np.isfinite(s["time"]):
+        raise ParameterError(f"{s['path']}: no finite Header/Time ({s.get('time')!r}); "
+                             "each snapshot needs its time")
+    names = {"x": "Coordinates", "v": "Velocities", "m": "Masses", "h": "SmoothingLengths",
+             "u": "InternalEnergies", "rho": "Densities"}
+    for key, dataset in names.items():
+        a = s.get(key)
+        if a is None:
+            continue
+        bad = ~np.isfinite(np.asarray(a, dtype=float))
+        if bad.ndim == 2:
+            bad = bad.any(axis=1)
+        if bad.any():
+            idx = np.flatnonzero(bad)
+            raise ParameterError(f"{s['path']}: PartType0/{dataset} is not finite at "
+                                 f"particle(s) {format_indices(idx)} (in the file's order); "
+                                 "expected finite values")
+
+
 def import_swift(export_dir, snapshots, out=None, figures=True):
     """SWIFT snapshots as sphkit outputs: VTUs + PVD, the scene's analysis and figures.
 
@@ -139,6 +162,8 @@ def import_swift(export_dir, snapshots, out=None, figures=True):
     snaps = [dict(read_swift_snapshot(s), path=s) for s in snapshots]
     if not snaps:
         raise ParameterError("no snapshots given")
+    for s in snaps:
+        _check_snapshot(s)
     snaps.sort(key=lambda s: s["time"])
     dim = int(meta["dim"])
     # the constant per-particle fields: SWIFT keeps those it knows (MaterialIDs),

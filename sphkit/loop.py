@@ -190,11 +190,31 @@ def run(sim, t_end, output_times=None, observers=(), checkpoint=None, resume=Non
     return report
 
 
+def _check_length(sim) -> None:
+    """Refuse a run whose first step says it needs more than ``sim.max_steps``."""
+    if sim.max_steps is None:
+        return
+    dt = getattr(sim.integrator, "dt", None)          # a fixed step, or the policy's
+    why = "the fixed dt"
+    if dt is None:
+        if not hasattr(sim.integrator, "dt"):
+            return                                      # error-controlled: no estimate
+        info = sim.propose_dt()
+        dt, why = info.dt, f"the timestep policy's '{info.constraint}' at t = {sim.t:g}"
+    steps = (sim.t_end - sim.t) / dt
+    if steps > sim.max_steps:
+        raise ParameterError(
+            f"t_end = {sim.t_end:g} would take about {steps:.2g} steps of {dt:.3g} ({why}), "
+            f"more than max_steps = {sim.max_steps}: shorten t_end, take a larger step "
+            "(dt, the Courant number), or raise Simulation.max_steps")
+
+
 def _start(sim, report, sync) -> dict:
     """The first output time (the start): evaluate, record, start checks and observers."""
     sim.reset_engine()
     h_pre = sim.particles.h.copy()
     sim.refresh()
+    _check_length(sim)
     c0 = sim.conserved()
     record_output(sim, report, c0)
     for chk in sim.checks:

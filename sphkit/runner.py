@@ -133,6 +133,24 @@ def check_provenance(ck_state, prov: dict, out_dir) -> None:
                          f"sphkit run --from {out_dir} --out ANOTHER_DIR")
 
 
+def _check_components(out_dir, components) -> None:
+    """Refuse a ``run.json`` whose components are not those its parameters build
+    (an edited file would claim a run that is not the one resumed)."""
+    from .checkpoint import comparable
+
+    claimed = _read_json(Path(out_dir) / "run.json", "no readable run.json").get("components")
+    now = comparable(components)
+    claimed = comparable(claimed) if isinstance(claimed, dict) else claimed
+    if claimed != now:
+        keys = sorted(k for k in set(now) | set(claimed or {})
+                      if (claimed or {}).get(k) != now.get(k))
+        raise ParameterError(
+            f"{out_dir}: run.json's components differ from those its parameters build, in "
+            f"{', '.join(f'components.{k}' for k in keys) or 'components'} (run.json "
+            + "; ".join(f"{k}: {(claimed or {}).get(k)!r}" for k in keys)
+            + "). Resume needs the run.json that run wrote")
+
+
 def run_scenario(name, overrides=None, out=None, progress=True, figures=True, stream=None,
                  engine=None, threads=None, checkpoint_every=None,
                  checkpoint_minutes=CHECKPOINT_MINUTES, output_times=None):
@@ -333,6 +351,7 @@ def _start(od, scenario, name, params, engine, ck, times, resume):
     prov = provenance(name, params, components)
     if resume:
         check_provenance(ck_state, prov, out_dir)
+        _check_components(out_dir, components)
     sim.provenance = prov
     if not resume:
         write_json(out_dir / "run.json", {"scenario": name, "sphkit_version": __version__,

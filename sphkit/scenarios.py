@@ -10,6 +10,7 @@ plugin's module is imported only when its scenario is asked for.
 from __future__ import annotations
 
 import abc
+import math
 from collections.abc import Mapping
 from importlib.metadata import entry_points
 from typing import Any, ClassVar
@@ -135,6 +136,10 @@ class Scenario(abc.ABC):
         if isinstance(n_out, int) and n_out < 1:   # the default output_times' count
             raise ParameterError(f"parameter 'n_outputs' = {n_out!r}: expected an integer "
                                  ">= 1 (the output times, t_end the last)")
+        t_end = values.get("t_end")
+        if isinstance(t_end, (int, float)) and not (math.isfinite(t_end) and t_end > 0):
+            raise ParameterError(f"parameter 't_end' = {t_end!r}: expected a finite end "
+                                 "time > 0")
         self.check(values)
         return values
 

@@ -123,6 +123,11 @@ class Simulation:
         :data:`sphkit.engine.COMPILED_ABOVE` particles up when numba is
         installed, falling back to numpy with a one-line notice (logger
         ``sphkit.engine``) for a component that cannot be compiled.
+    max_steps : int or None
+        The most steps a run may take (default 10^7; None: no limit). A run
+        whose first step says it would need more is refused before it steps
+        (:class:`ParameterError` with the estimate), and one that reaches it
+        stops with a :class:`NumericalError`: a shrinking step, not a long run.
     sync_steps : int
         Every this many steps (default 100) the compiled engine starts its
         neighbour lists afresh (as at every output time), whether or not the
@@ -157,6 +162,7 @@ class Simulation:
     name: str = ""
     checks: list = attrs.field(factory=default_checks, converter=list)
     sync_steps: int = attrs.field(default=100)
+    max_steps: int | None = attrs.field(default=10_000_000)
     t: float = 0.0
 
     # run-time state, not parameters
@@ -177,6 +183,13 @@ class Simulation:
     #: where the run came from (:func:`sphkit.runner.provenance`: the scenario, its
     #: resolved parameters, the components and their hash); every checkpoint keeps it
     provenance: dict | None = attrs.field(default=None, init=False)
+
+    @max_steps.validator
+    def _check_max_steps(self, attribute, value):
+        if value is not None and (isinstance(value, bool) or not isinstance(
+                value, (int, np.integer)) or value < 1):
+            raise ParameterError(f"Simulation.max_steps = {value!r}; expected an integer "
+                                 ">= 1 or None (no limit)")
 
     @sync_steps.validator
     def _check_sync(self, attribute, value):
@@ -463,6 +476,12 @@ class Simulation:
         # the range of the steps asked for (info.dt): a step cut short to land
         # on an output time says nothing about stability
         self.state.record_step(info.dt, info.constraint, steps)
+        if self.max_steps is not None and self.state.steps > self.max_steps:
+            raise NumericalError(
+                f"t = {t:.6g}: {self.state.steps} steps, more than max_steps = "
+                f"{self.max_steps}, {self.t_end - t:.3g} before t_end = {self.t_end:g} "
+                f"(the last step {dt:.3e}, set by '{info.constraint}'): the step shrank; "
+                "see the report's timestep line", t=t, field="dt")
         self.check_state()
         if self._sync is not None and steps == 1 and self._sync.due(self.steps):
             self._sync.reached(self)

@@ -124,3 +124,23 @@ def test_cli_export_and_refusals(tmp_path, capsys):
     with pytest.raises(ParameterError, match="does not declare its units"):
         export_swift("tait-pulse", {}, out=tmp_path / "u")
     assert main(["import-swift", str(tmp_path / "nothing"), "x.hdf5"]) == 1
+
+
+@pytest.mark.parametrize("edit, match", [
+    ("no-time", r"no finite Header/Time \(None\)"),
+    ("nan-density", r"PartType0/Densities is not finite at particle\(s\) \[3\]"),
+])
+def test_import_refuses_a_snapshot_it_cannot_judge(exported, tmp_path, edit, match):
+    info, _ = exported
+    snap = tmp_path / "snap.hdf5"
+    shutil.copy(info["ics"], snap)
+    with h5py.File(snap, "r+") as f:
+        if edit == "no-time":
+            del f["Header"].attrs["Time"]
+        else:
+            d = f["PartType0/Density"]
+            a = d[()]
+            a[3] = np.nan
+            d[...] = a
+    with pytest.raises(ParameterError, match=match):
+        import_swift(info["dir"], [snap], out=tmp_path / "back", figures=False)

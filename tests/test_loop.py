@@ -126,3 +126,39 @@ def test_an_empty_scene_is_refused():
     p = Particles(x=np.zeros(0), v=np.zeros(0), m=np.zeros(0), u=np.zeros(0), h=np.zeros(0))
     with pytest.raises(ParticleError, match="the particles are empty"):
         Simulation(particles=p, kernel=CubicSpline(dim=1), eos=IdealGas())
+
+
+def test_a_run_longer_than_max_steps_is_refused_with_the_estimate():
+    sc = get_scenario("shock-tube")
+    sim = sc.build(sc.resolve({"dt": 1e-9}))
+    with pytest.raises(ParameterError, match=r"t_end = 0.2 would take about 2e\+08 steps of "
+                                             r"1e-09 \(the fixed dt\), more than max_steps"):
+        sim.run(0.2)
+    assert sim.steps == 0
+    adaptive = _sim()
+    adaptive.max_steps = 10
+    with pytest.raises(ParameterError, match=r"about 63 steps of .* \(the timestep policy's 'force' at "
+                                             r"t = 0\), more than max_steps = 10"):
+        adaptive.run(0.1)
+    with pytest.raises(ParameterError, match="max_steps = 0; expected an integer >= 1"):
+        _sim().max_steps = 0
+
+
+def test_a_run_that_reaches_max_steps_stops(monkeypatch):
+    """A step that shrinks after the start (here: the start's estimate left out)
+    stops at the budget with a NumericalError, not after hours."""
+    import sphkit.loop
+    from sphkit.errors import NumericalError
+
+    monkeypatch.setattr(sphkit.loop, "_check_length", lambda sim: None)
+    sim = _sim()
+    sim.max_steps = 3
+    with pytest.raises(NumericalError, match=r"4 steps, more than max_steps = 3"):
+        sim.run(0.1)
+    assert sim.steps == 4
+
+
+def test_a_scene_refuses_a_negative_end_time():
+    with pytest.raises(ParameterError, match=r"parameter 't_end' = -1.0: expected a finite "
+                                             r"end time > 0"):
+        get_scenario("sod").resolve({"t_end": -1})

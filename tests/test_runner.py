@@ -171,3 +171,21 @@ def test_provenance_ignores_the_thread_count_only():
     c = provenance("sod", {"n_left": 64}, {**comps, "engine": {**comps["engine"], "skin": 0.2}})
     assert a["sha256"] == b["sha256"] != c["sha256"]
     assert comps["engine"]["threads"] == 4          # the caller's dict is left alone
+
+
+def test_resume_refuses_a_run_json_with_edited_components(finished):
+    """The parameters build the components; a run.json that claims others (here
+    alpha = 0.5 while its parameters give 1.0) is not the run being resumed."""
+    path = finished / "run.json"
+    run = json.loads(path.read_text())
+    run["components"]["viscosity"]["alpha"] = 0.5
+    path.write_text(json.dumps(run))
+    with pytest.raises(ParameterError, match=r"components differ from those its parameters "
+                                             r"build, in components.viscosity"):
+        resume_run(finished, progress=False, figures=False)
+    assert not (finished / LOCK_NAME).exists()
+
+
+def test_resume_of_an_unedited_run_json_is_accepted(finished):
+    report, _ = resume_run(finished, progress=False, figures=False)
+    assert report.status == "ok"

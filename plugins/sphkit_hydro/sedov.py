@@ -85,6 +85,14 @@ class SedovBlast(Scenario):
         dx = 1.0 / params["n"]
         support = get_kernel(params["kernel"], params["dim"]).support
         reach = support * params["h_factor"] * dx
+        if 8 * dx > 0.5 - 2 * reach:
+            # no r_end fits: the kernel is too wide for this lattice
+            n_min = int(np.ceil(16 + 4 * support * params["h_factor"] - 1e-9))
+            raise ParameterError(
+                f"n = {params['n']} with h_factor = {params['h_factor']} ({params['kernel']}) "
+                f"leaves no room for the blast: 8 spacings ({8 * dx:.3g}) exceed the box "
+                f"half-side less two kernel supports ({0.5 - 2 * reach:.3g}); expected "
+                f"n >= {n_min} at this h_factor, or a smaller h_factor")
         if not 8 * dx <= params["r_end"] <= 0.5 - 2 * reach:
             raise ParameterError(f"r_end = {params['r_end']}; expected between "
                                  f"{8 * dx:.3g} (8 spacings) and {0.5 - 2 * reach:.3g} (the box "

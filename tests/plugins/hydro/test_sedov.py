@@ -72,6 +72,9 @@ def test_without_viscosity_the_blast_is_suspect():
     ({"p_ratio": 0.5}, "p_ratio = 0.5"),
     ({"gamma": 1.0}, "gamma = 1.0"),
     ({"n": 2000, "dim": 3}, "particles; expected at most"),
+    # a kernel too wide for the lattice leaves no r_end at all: n or h_factor is named
+    ({"n": 32, "h_factor": 3.0}, r"n = 32 with h_factor = 3.0 \(cubic\) leaves no room for "
+                                 r"the blast.*expected n >= 40"),
 ])
 def test_bad_set_ups_are_refused(over, match):
     with pytest.raises(ParameterError, match=match):
