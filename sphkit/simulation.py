@@ -448,11 +448,22 @@ class Simulation:
         info = self._propose()
         if not info.dt >= self.timestep.dt_min:
             idx = [info.index] if info.index >= 0 else []
+            start = ""
+            if self.steps == 0:
+                # nothing has evolved yet: the set-up itself gives this step
+                i = idx[0] if idx else int(np.argmin(self.last.h))
+                eta = getattr(self.smoothing, "eta", None)
+                start = (f" at the start, before any step: the set-up gives it (particle {i}: "
+                         f"h = {self.last.h[i]:.3g}, rho = {self.last.rho[i]:.3g}, "
+                         f"c = {self.last.cs[i]:.3g}; smoothing {type(self.smoothing).__name__}"
+                         + (f" eta = {eta:g}" if eta is not None else "")
+                         + f", kernel {type(self.kernel).__name__}): check the smoothing "
+                         "factor, the kernel and the initial states")
             raise TimestepCollapse(
                 f"t = {self.t:.6g}: timestep {info.dt:.3e} from constraint '{info.constraint}' "
                 f"at particle {format_indices(idx)} fell below the floor "
-                f"dt_min = {self.timestep.dt_min:.3e}", t=self.t, constraint=info.constraint,
-                dt=info.dt, indices=idx)
+                f"dt_min = {self.timestep.dt_min:.3e}" + start, t=self.t,
+                constraint=info.constraint, dt=info.dt, indices=idx)
         return info
 
     def _propose(self):

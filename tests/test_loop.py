@@ -162,3 +162,16 @@ def test_a_scene_refuses_a_negative_end_time():
     with pytest.raises(ParameterError, match=r"parameter 't_end' = -1.0: expected a finite "
                                              r"end time > 0"):
         get_scenario("sod").resolve({"t_end": -1})
+
+
+def test_a_step_that_collapses_at_the_start_names_the_set_up():
+    """A smoothing factor inside its bounds can still collapse the first step (the
+    quintic at eta 0.5 in 1D: the h solve shrinks h to 1e-12); the error says the
+    set-up gives it and names the factor and the kernel."""
+    from sphkit.errors import TimestepCollapse
+
+    sc = get_scenario("sod")
+    sim = sc.build(sc.resolve({"kernel": "quintic", "h_factor": 0.5}))
+    with pytest.raises(TimestepCollapse, match=r"at the start, before any step: the set-up "
+                                               r"gives it .*eta = 0.5, kernel QuinticSpline"):
+        sim.run(0.15)
