@@ -8,9 +8,11 @@ subcommand: ``list``, ``show``, ``run``, ``resume``, ``check``, ``study``,
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import sys
+import time
 from pathlib import Path
 
 from .runner import (CHECKPOINT_MINUTES, Stopped, output_interval, report_run, resume_run,
@@ -470,9 +472,25 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _finished_status(exc, out_dir, started) -> str | None:
+    """The verdict of a run that had finished when the interrupt came (its
+    report.json written by this process), else None (the run itself was cut)."""
+    if getattr(exc, "report", None) is not None or not out_dir:
+        return None
+    try:
+        path = Path(out_dir) / "report.json"
+        if path.stat().st_mtime < started:
+            return None
+        status = json.loads(path.read_text()).get("status")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return status if status in ("ok", "suspect") else None
+
+
 def main(argv=None) -> int:
     from .errors import SphkitError
 
+    started = time.time()
     args = parser().parse_args(argv)
     _log_to_stderr()
     try:
@@ -484,8 +502,14 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as exc:   # Ctrl-C, or SIGTERM/SIGHUP during a run
         where = getattr(args, "resume_dir", None)
         by = f" by {signal.Signals(exc.signum).name}" if isinstance(exc, Stopped) else ""
-        print(f"sphkit: interrupted{by}; finished snapshots are kept"
-              + (f"; continue with: sphkit resume {where}" if where else ""), file=sys.stderr)
+        done = _finished_status(exc, where, started)
+        if done is not None:       # the run had ended: only what follows it was cut
+            print(f"sphkit: interrupted{by} after the run finished (report.json: {done}); "
+                  "its figures or analysis may be incomplete", file=sys.stderr)
+        else:
+            print(f"sphkit: interrupted{by}; finished snapshots are kept"
+                  + (f"; continue with: sphkit resume {where}" if where else ""),
+                  file=sys.stderr)
         return exit_interrupted(exc)
     except BrokenPipeError:  # e.g. `sphkit show sod | head`: the reader left early
         try:

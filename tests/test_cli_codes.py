@@ -160,3 +160,20 @@ def test_a_binary_file_given_as_a_table_is_named(tmp_path, capsys, make, args, m
     err = capsys.readouterr().err
     assert re.search(match, err), err
     assert "Traceback" not in err
+
+
+def test_an_interrupt_after_the_run_finished_says_so(tmp_path, monkeypatch, capsys):
+    """Ctrl-C while the figures are drawn: the run's report says ok, and so does
+    the message (no 'continue with sphkit resume' for a run that ended)."""
+    from sphkit.cli import main
+    from sphkit_hydro.shocktube import ShockTube
+
+    def figures(self, recorder, params, directory):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(ShockTube, "figures", figures)
+    code = main(["run", "sod", "--set", "n_left=64", "--set", "t_end=0.02", "--no-progress",
+                 "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code == 130
+    assert "interrupted after the run finished (report.json: ok)" in err
+    assert "sphkit resume" not in err
