@@ -28,6 +28,9 @@ HTML comments just before a block steer it (they do not render):
   skipped with REASON;
 * ``<!-- slow: REASON -->``: the block runs under the ``slow`` marker
   (``pytest -m slow``) only;
+* ``<!-- clone: REASON -->``: a ```sh block that runs in a fresh copy of the
+  repository's tracked files (as a new user's clone; the README's first
+  command), under the ``slow`` marker;
 * ``<!-- setup: FILE#SECTION -->``: runs the Python blocks of FILE's section
   (``#`` and the heading's anchor) in this page's namespace first.
 
@@ -206,10 +209,10 @@ def _env(page: Page):
     return env
 
 
-def run_sh(page: Page, script: str, what: str) -> str:
+def run_sh(page: Page, script: str, what: str, cwd=None) -> str:
     trap = 'trap \'echo "docs: command failed (exit $?): $BASH_COMMAND" >&2\' ERR\n'
     proc = subprocess.run(["bash", "-c", "set -eo pipefail\n" + trap + script],
-                          cwd=page.workdir(), env=_env(page), capture_output=True,
+                          cwd=cwd or page.workdir(), env=_env(page), capture_output=True,
                           text=True, timeout=TIMEOUT_S)
     if proc.returncode != 0:
         raise AssertionError(f"{what}: exit code {proc.returncode}\n--- script\n{script}"
@@ -307,7 +310,7 @@ class Block:
 class Evaluator:
     def __init__(self, block: Block, page: Page, run):
         self.block, self.page, self.run = block, page, run
-        self.slow = "slow" in block.directives
+        self.slow = "slow" in block.directives or "clone" in block.directives
 
     def __call__(self, example):
         b = self.block
@@ -346,8 +349,24 @@ def _python_runner(block: Block, page: Page):
     return run
 
 
+def _clone(page: Page) -> Path:
+    """A copy of the repository's tracked files in the page's working directory."""
+    target = page.workdir() / "clone"
+    files = subprocess.run(["git", "-C", str(ROOT), "ls-files"], capture_output=True,
+                           text=True, check=True).stdout.splitlines()
+    for name in files:
+        src = ROOT / name
+        if src.is_file():
+            (target / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, target / name)
+    return target
+
+
 def _sh_runner(block: Block, page: Page):
     def run(namespace):
+        if "clone" in block.directives:
+            _check_output(block, run_sh(page, block.source, block.name, cwd=_clone(page)))
+            return
         if block.language != "console":
             _check_output(block, run_sh(page, block.source, block.name))
             return
