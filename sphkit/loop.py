@@ -214,12 +214,12 @@ def _start(sim, report, sync) -> dict:
     sim.reset_engine()
     h_pre = sim.particles.h.copy()
     sim.refresh()
-    _check_length(sim)
     c0 = sim.conserved()
     record_output(sim, report, c0)
     for chk in sim.checks:
-        chk.start(sim)
+        chk.start(sim)       # a check may refuse the set-up (naming its parameter) ...
         chk.observe(sim)
+    _check_length(sim)       # ... before the generic bound on the run's length
     for ob in sim._observers:
         ob.start(sim)
     for ob in sim._observers:
