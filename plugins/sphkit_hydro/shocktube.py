@@ -503,7 +503,8 @@ class RiemannError(ScaledError):
 
     name = "riemann-error"
     hint = ("what this resolution gives on the other Riemann problems: an unstable "
-            "integrator, a too long step, or the ends' disturbance")
+            "integrator, a too long step, the ends' disturbance, or wall heating where "
+            "flows collide (Noh), whose error falls slower than the spacing")
 
     def __init__(self, scenario, params, limit=3.0):
         super().__init__(scenario, params, limit)
