@@ -14,7 +14,7 @@ import numpy as np
 from .hydro import density_sum, pair_sum
 from .fields import FieldOwner
 from .errors import ParameterError
-from .validators import integer, positive
+from .validators import integer, number, positive
 from .pairs import PairCache, Pairs, find_pairs
 
 __all__ = ["SmoothingLength", "ConstantH", "AdaptiveH", "DensityResult",
@@ -109,9 +109,14 @@ class AdaptiveH(SmoothingLength):
     eta: float = attrs.field(default=1.2, validator=_positive)
     tol: float = attrs.field(default=1e-5, validator=_positive)
     max_iter: int = attrs.field(default=30, validator=integer(min=1))
-    h_min: float = 0.0
-    h_max: float = np.inf
-    slack: float = 1.05
+    h_min: float = attrs.field(default=0.0, validator=number(ge=0))
+    h_max: float = attrs.field(default=np.inf, validator=number(gt=0, finite=False))
+    slack: float = attrs.field(default=1.05, validator=number(ge=1))
+
+    def __attrs_post_init__(self):
+        if not self.h_min < self.h_max:
+            raise ParameterError(f"AdaptiveH.h_min = {self.h_min!r} and h_max = "
+                                 f"{self.h_max!r}; expected h_min < h_max")
 
     def _sums(self, kernel, pairs, m, h, n):
         i, j, r = pairs.i, pairs.j, pairs.r

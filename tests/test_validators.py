@@ -41,7 +41,7 @@ REQUIRED = {"OpenEnds": {"lo": 0.0, "hi": 1.0}, "Approach": {"bodies": [0, 1]},
 NEGATIVE_OK = {"OpenEnds.lo", "OpenEnds.work_rate", "OpenEnds.hi", "PlanetSpec.omega"}
 #: fields whose bounds are set by the smoothing-parameter bounds (issue 22, section 4),
 #: not by these shared validators yet
-PENDING = {"AdaptiveH.h_min", "AdaptiveH.h_max", "AdaptiveH.slack"}
+PENDING: set[str] = set()
 
 
 def _subclasses(cls):
