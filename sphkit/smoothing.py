@@ -114,9 +114,9 @@ class AdaptiveH(SmoothingLength):
     slack: float = attrs.field(default=1.05, validator=number(ge=1))
 
     def __attrs_post_init__(self):
-        if not self.h_min < self.h_max:
+        if not self.h_min <= self.h_max:
             raise ParameterError(f"AdaptiveH.h_min = {self.h_min!r} and h_max = "
-                                 f"{self.h_max!r}; expected h_min < h_max")
+                                 f"{self.h_max!r}; expected h_min <= h_max")
 
     def _sums(self, kernel, pairs, m, h, n):
         i, j, r = pairs.i, pairs.j, pairs.r
