@@ -170,6 +170,9 @@ def import_swift(export_dir, snapshots, out=None, figures=True):
     # the ICs hold the others; derived and evolved ones SWIFT does not compute
     specs = [f for f in map(Field.from_dict, meta.get("fields", [])) if f.kind == "constant"]
     ic_fields = read_swift_fields(Path(export_dir) / "ics.hdf5", specs) if specs else {}
+    if ic_fields:                             # in id order, once for every snapshot
+        by_id = np.argsort(ic_fields["ids"])
+        ic_fields = {k: v[by_id] for k, v in ic_fields.items()}
     out_dir = Path(out) if out else Path(export_dir) / "from-swift"
     rec = Recorder()
     with OutputDir(out_dir) as od:
@@ -182,8 +185,8 @@ def import_swift(export_dir, snapshots, out=None, figures=True):
             fields = {}
             if specs:
                 own = read_swift_fields(s["path"], specs)
-                src = {**{k: v[np.argsort(ic_fields["ids"])] for k, v in ic_fields.items()},
-                       **{k: v[np.argsort(own["ids"])] for k, v in own.items()}}
+                by_id = np.argsort(own["ids"])
+                src = {**ic_fields, **{k: v[by_id] for k, v in own.items()}}
                 fields = {f: src[f.name] for f in specs if f.name in src}
             parts = Particles(x=s["x"][order][:, :dim], v=s["v"][order][:, :dim],
                               m=s["m"][order], u=s["u"][order], h=s["h"][order],
