@@ -276,6 +276,7 @@ class Simulation:
     def engine_rebuilds(self, value):
         if self._engine is not None and value is not None:
             self._engine.rebuilds = int(value)
+
     @property
     def evolves_u(self) -> bool:
         """False for barotropic equations of state."""
