@@ -420,6 +420,8 @@ def _cmd_export(args) -> int:
         print(f"  {info['n_boundary']} frozen particles as SWIFT boundary particles "
               f"(IDs <= {info['boundary_max_id']}; --with-forcing=boundary-particles)")
     print(f"  {info['ics']}\n  {info['params_file']}\n  {info['dir']}/export.json")
+    if info["viscosity"].get("note"):
+        print(f"  note: {info['viscosity']['note']}")
     print("SWIFT: see the configure line and the command at the top of swift.yml; "
           f"then sphkit import-swift {info['dir']} snapshot_*.hdf5")
     return EXIT_OK

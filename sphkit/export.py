@@ -81,6 +81,23 @@ def _scheme(sim, params) -> dict:
     return out
 
 
+def _viscosity_note(sim, params) -> dict:
+    """The scene's viscosity and, where it is not a constant-alpha one, what that
+    means for a side-by-side run: the parameter file asks for SWIFT's constant-alpha
+    schemes (Minimal SPH, planetary), not for the switch."""
+    from .viscosity import MonaghanViscosity
+
+    visc = sim.viscosity
+    out = {"class": type(visc).__name__, "scheme": params.get("scheme")}
+    if visc is not None and not isinstance(visc, MonaghanViscosity):
+        name = params.get("scheme") or type(visc).__name__
+        out["note"] = (f"sphkit runs the {name} viscosity; the parameter file is for "
+                       "SWIFT's constant-alpha scheme, so the two runs differ in their "
+                       "viscosity (--set scheme=monaghan exports a like-for-like scene; "
+                       "SWIFT's own switch is --with-hydro=sphenix)")
+    return out
+
+
 #: room around a non-periodic scene, as a fraction of its extent on each side,
 #: at least; and the safety factor on the distance its fastest particle travels
 BOX_MARGIN, SPEED_FACTOR = 0.5, 1.5
@@ -208,6 +225,7 @@ def export_swift(name, overrides=None, out=None, box_margin=None) -> dict:
                 "boundary_max_id": boundary_max_id, "n_boundary": int(fixed.sum()),
                 "t_end": scenario.t_end(params), "eos": eos, "gamma": gamma,
                 "gravity": gravity, "G": G, "kernel": kernel,
+                "viscosity": _viscosity_note(sim, params),
                 "files": ["ics.hdf5", "swift.yml"],
                 "fields": [f.to_dict() for f in p.specs.values()]}
         write_json(out_dir / "export.json", meta)

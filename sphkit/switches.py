@@ -14,11 +14,25 @@ A scene picks one by name with :func:`scheme_viscosity` (the ``scheme``
 parameter of the tube and Sedov scenes, :func:`scheme_param`); a module of
 one's own adds a name with :func:`register_scheme`.
 
+The recommended set
+-------------------
+:data:`RECOMMENDED` (``cullen-dehnen``) is the one scheme every 2D and 3D
+test scene of ``sphkit_hydro`` runs by default (``gresho``, ``noh``,
+``square``, ``kelvin-helmholtz``); the 1D tubes, the sound wave, Sedov and
+the planet scenes keep ``monaghan`` (see ``docs/hydro-tests.md``). It is
+chosen on measured grounds: against constant alpha it keeps a sound wave
+(0.99 of the amplitude after 10 periods against 0.47), grows the
+Kelvin-Helmholtz mode within 20 % of the linear rate, cuts the Gresho
+vortex's error by 30 %, and leaves every Riemann problem's error within 5 %
+of today's; conduction (``sphenix``) is not in it, because this simplified
+conduction smears the contact of the strong blasts (Toro's tests 3 and 4:
+twice the error) although it keeps the square's corners.
+
 Schemes
 -------
 ``monaghan``
     :class:`~sphkit.viscosity.MonaghanViscosity` (1992), constant alpha and beta
-    (the default of every scene).
+    (the default of the 1D, Sedov and planet scenes).
 ``balsara``
     :class:`BalsaraViscosity`: the same with the Balsara (1995) limiter.
 ``signal``
@@ -47,7 +61,7 @@ from .viscosity import MonaghanViscosity, Viscosity
 
 __all__ = ["BalsaraViscosity", "SignalViscosity", "MorrisMonaghanViscosity",
            "CullenDehnenViscosity", "SphenixViscosity", "balsara_factor", "SCHEMES", "register_scheme",
-           "scheme_viscosity", "scheme_param", "ALPHA", "ALPHA_VISC", "BALSARA", "DIV_V",
+           "scheme_viscosity", "scheme_param", "RECOMMENDED", "ALPHA", "ALPHA_VISC", "BALSARA", "DIV_V",
            "DIV_V_LAG"]
 
 #: an evolved viscosity coefficient (a switch's memory); starts at 1, today's constant alpha
@@ -415,10 +429,15 @@ def scheme_viscosity(name: str, alpha: float = 1.0, beta: float = 2.0) -> Viscos
     return visc
 
 
-def scheme_param():
-    """The scenes' ``scheme`` parameter (default ``"monaghan"``, today's scheme)."""
+#: the recommended scheme of the 2D and 3D test scenes (see the module docstring)
+RECOMMENDED = "cullen-dehnen"
+
+
+def scheme_param(default: str = "monaghan"):
+    """The scenes' ``scheme`` parameter (default ``"monaghan"``, the constant
+    coefficients; the 2D and 3D test scenes pass :data:`RECOMMENDED`)."""
     from .scenarios import Param
-    return Param("monaghan", "", "artificial viscosity scheme: monaghan (constant alpha, "
+    return Param(default, "", "artificial viscosity scheme: monaghan (constant alpha, "
                  "beta), balsara, signal (Monaghan 1997), morris-monaghan, cullen-dehnen "
                  "(SPHENIX's form), sphenix (the same with artificial conduction), or a name a module given to --import registers; alpha "
                  "and beta apply to monaghan, balsara and signal")

@@ -16,11 +16,12 @@ from sphkit.switches import SCHEMES, scheme_param, scheme_viscosity
 __all__ = ["scheme_params", "viscosity", "check_scheme", "check_value"]
 
 
-def scheme_params(alpha: float = 1.0, beta: float = 2.0) -> dict:
-    """The parameters of the scheme: its name (:func:`sphkit.switches.scheme_param`) and
-    Monaghan's ``alpha`` and ``beta`` (for the constant-coefficient schemes)."""
+def scheme_params(alpha: float = 1.0, beta: float = 2.0, scheme: str = "monaghan") -> dict:
+    """The parameters of the scheme: its name (:func:`sphkit.switches.scheme_param`,
+    default ``scheme``) and Monaghan's ``alpha`` and ``beta`` (for the
+    constant-coefficient schemes)."""
     return {
-        "scheme": scheme_param(),
+        "scheme": scheme_param(scheme),
         "alpha": Param(alpha, "", "Monaghan viscosity alpha (constant)"),
         "beta": Param(beta, "", "Monaghan viscosity beta (constant)"),
     }

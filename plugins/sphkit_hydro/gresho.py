@@ -23,8 +23,9 @@ within ``r < 0.5`` of :math:`|v_{\phi,i} - v_\phi(r_i)|`, judged by the check
 
 Built as: a square lattice (``n`` per side), the exact pressure profile,
 the kernel, adaptive h (``eta = h_factor``), the leapfrog with the CFL,
-force and energy criteria, and the scheme of :mod:`._scheme` (today
-Monaghan's viscosity with constant ``alpha`` and ``beta``).
+force and energy criteria, and the scheme of :mod:`._scheme` (by default
+the recommended ``cullen-dehnen``, :data:`sphkit.switches.RECOMMENDED`;
+``scheme=monaghan`` is the constant ``alpha`` and ``beta``).
 """
 from __future__ import annotations
 
@@ -38,6 +39,7 @@ from sphkit.errors import ParameterError
 from sphkit.ics import cubic_lattice, lattice_axis
 from sphkit.scenarios import Param, Scenario
 from sphkit.smoothing import AdaptiveH
+from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
 
 from ._scheme import check_scheme, scheme_params, viscosity
@@ -92,7 +94,7 @@ class GreshoVortex(Scenario):
         "h_factor": Param(1.2, "", "eta in h = eta (m/rho)^(1/2) (adaptive h)"),
         "integrator": Param("leapfrog", "", "time integrator (any registered name)"),
         "cfl": Param(0.3, "", "Courant number"),
-        **scheme_params(alpha=1.0, beta=2.0),
+        **scheme_params(alpha=1.0, beta=2.0, scheme=RECOMMENDED),
         "t_end": Param(1.0, "time", "end time (0.8 of a turn at the velocity peak r = 0.2)"),
         "n_outputs": Param(4, "", "output times, evenly spaced"),
     }
@@ -187,7 +189,8 @@ class GreshoProfile(Check):
     :math:`0.04 \times 64/n`. The measure is also kept at every output
     (``rows``). Measured with today's scheme (constant ``alpha = 1``,
     ``beta = 2``; docs/hydro-tests.md): 0.193 at 32^2, 0.159 at 64^2 -- the
-    shear viscosity and the scatter decay the profile, and the check says so.
+    shear viscosity and the scatter decay the profile, and the check says so;
+    with the recommended switch 0.148 and 0.112.
     """
 
     name = "gresho-vphi"

@@ -39,6 +39,7 @@ from sphkit.errors import ParameterError
 from sphkit.ics import cubic_lattice, lattice_axis
 from sphkit.scenarios import Param, Scenario
 from sphkit.smoothing import AdaptiveH
+from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
 
 from ._scheme import check_scheme, scheme_params, viscosity
@@ -64,7 +65,7 @@ class KelvinHelmholtz(Scenario):
         "h_factor": Param(1.2, "", "eta in h = eta (m/rho)^(1/2) (adaptive h)"),
         "integrator": Param("leapfrog", "", "time integrator (any registered name)"),
         "cfl": Param(0.3, "", "Courant number"),
-        **scheme_params(alpha=1.0, beta=2.0),
+        **scheme_params(alpha=1.0, beta=2.0, scheme=RECOMMENDED),
         "t_end": Param(1.5, "time", "end time (McNally et al. show the growth to t = 1.5)"),
         "n_outputs": Param(30, "", "output times, evenly spaced (the growth is fitted on them)"),
     }

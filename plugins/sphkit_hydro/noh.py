@@ -31,6 +31,7 @@ from sphkit.errors import ParameterError
 from sphkit.ics import cubic_lattice, lattice_axis
 from sphkit.scenarios import Param, Scenario
 from sphkit.smoothing import AdaptiveH
+from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
 
 from ._scheme import check_scheme, scheme_params, viscosity
@@ -67,7 +68,7 @@ class NohImplosion(Scenario):
         "h_factor": Param(1.2, "", "eta in h = eta (m/rho)^(1/dim) (adaptive h)"),
         "integrator": Param("leapfrog", "", "time integrator (any registered name)"),
         "cfl": Param(0.3, "", "Courant number"),
-        **scheme_params(alpha=1.0, beta=2.0),
+        **scheme_params(alpha=1.0, beta=2.0, scheme=RECOMMENDED),
         "t_end": Param(0.6, "time", "end time (the shock at r = t/3 for gamma = 5/3)"),
         "n_outputs": Param(3, "", "output times, evenly spaced"),
     }

@@ -22,6 +22,7 @@ from sphkit.errors import ParameterError
 from sphkit.ics import cubic_lattice, lattice_axis
 from sphkit.scenarios import Param, Scenario
 from sphkit.smoothing import AdaptiveH
+from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
 
 from ._scheme import check_scheme, scheme_params, viscosity
@@ -52,7 +53,7 @@ class SquareTest(Scenario):
         "h_factor": Param(1.2, "", "eta in h = eta (m/rho)^(1/2) (adaptive h)"),
         "integrator": Param("leapfrog", "", "time integrator (any registered name)"),
         "cfl": Param(0.3, "", "Courant number"),
-        **scheme_params(alpha=1.0, beta=2.0),
+        **scheme_params(alpha=1.0, beta=2.0, scheme=RECOMMENDED),
         "t_end": Param(2.0, "time", "end time (about 4 sound crossings of the square)"),
         "n_outputs": Param(4, "", "output times, evenly spaced"),
     }

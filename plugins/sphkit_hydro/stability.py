@@ -60,7 +60,7 @@ def cases():
     ]
     # the standard tests of a scheme: today's constant viscosity must not pass them
     out += [
-        Case("gresho-64", "gresho", {}, "suspect",
+        Case("gresho-64", "gresho", {"scheme": "monaghan"}, "suspect",
              "Gresho-Chan vortex at 64^2, constant alpha = 1: L1(v_phi) 0.159 against a "
              "modern scheme's 0.04; must not be ok"),
         Case("acoustic-wave", "acoustic-wave", {}, "suspect",
@@ -68,19 +68,29 @@ def cases():
              "must not be ok", fast=True),
         Case("acoustic-wave-inviscid", "acoustic-wave", {"alpha": 0.0, "beta": 0.0}, "ok",
              "the same without viscosity: the amplitude kept to 5e-4", fast=True),
-        Case("noh-cylindrical", "noh", {}, "suspect",
+        Case("noh-cylindrical", "noh", {"scheme": "monaghan"}, "suspect",
              "Noh's cylindrical implosion, 100 across: plateau 6.6 % below 16 (wall "
              "heating); must not be ok"),
-        Case("noh-spherical", "noh", {"dim": 3}, "suspect",
+        Case("noh-spherical", "noh", {"dim": 3, "scheme": "monaghan"}, "suspect",
              "Noh's spherical implosion on a 32^3 lattice: plateau 67 % below 64; must not "
              "be ok"),
-        Case("square", "square", {}, "suspect",
+        Case("square", "square", {"scheme": "monaghan"}, "suspect",
              "a square of density 4 in pressure equilibrium, 64^2 outside: its corners round "
              "(surface tension of the pressure blip); must not be ok"),
-        Case("kelvin-helmholtz-64", "kelvin-helmholtz", {"n": 64}, "suspect",
+        Case("kelvin-helmholtz-64", "kelvin-helmholtz", {"n": 64, "scheme": "monaghan"},
+             "suspect",
              "McNally et al.'s smooth Kelvin-Helmholtz set-up at 64^2 (quintic spline), "
              "constant alpha = 1: the viscosity on the shear damps the mode (to 0.37 of the "
              "seed; -0.11 of the linear rate 2.83, where the switches reach 0.8); must not "
              "be ok"),
+    ]
+    # the same scenes on their default, the recommended switch (cullen-dehnen)
+    out += [
+        Case("gresho-64-switch", "gresho", {}, "suspect",
+             "the vortex at 64^2 with the recommended switch: L1(v_phi) 0.112, 30 % below "
+             "constant alpha's, still over 0.04; must not be ok"),
+        Case("kelvin-helmholtz-64-switch", "kelvin-helmholtz", {"n": 64}, "ok",
+             "McNally et al.'s layers at 64^2 with the recommended switch: the mode grows "
+             "within 20 % of the linear rate"),
     ]
     return out

@@ -186,6 +186,22 @@ def test_box_margin_is_the_users_choice(tmp_path):
         export_swift("sedov", {"n": 32}, out=tmp_path / "c", box_margin=1.0)
 
 
+def test_a_switch_scene_says_its_viscosity_differs_from_swifts(tmp_path, capsys):
+    """gresho runs the recommended switch: the export names it and says what a
+    like-for-like export is; with constant alpha there is nothing to say."""
+    import json
+
+    assert main(["export", "gresho", "--set", "n=16", "--out", str(tmp_path / "a")]) == 0
+    out = capsys.readouterr().out
+    assert "note: sphkit runs the cullen-dehnen viscosity" in out
+    assert "--set scheme=monaghan" in out
+    meta = json.loads((tmp_path / "a" / "export.json").read_text())
+    assert meta["viscosity"]["class"] == "CullenDehnenViscosity"
+    assert meta["viscosity"]["scheme"] == "cullen-dehnen"
+    info = export_swift("gresho", {"n": 16, "scheme": "monaghan"}, out=tmp_path / "b")
+    assert info["viscosity"] == {"class": "MonaghanViscosity", "scheme": "monaghan"}
+
+
 def test_sod_reservoirs_are_swift_boundary_particles(exports):
     info = exports["sod"]
     sc = get_scenario("sod")

@@ -43,7 +43,7 @@ def test_the_check_passes_on_the_exact_state_and_fails_on_a_decayed_one():
 @pytest.fixture(scope="module")
 def vortex():
     sc = get_scenario("gresho")
-    params = sc.resolve({"n": 32})
+    params = sc.resolve({"n": 32, "scheme": "monaghan"})
     sim = sc.build(params)
     rep = sim.run(sc.t_end(params), sc.output_times(params))
     return sc, params, sim, rep
@@ -65,6 +65,23 @@ def test_todays_scheme_decays_the_vortex_and_is_suspect(vortex):
     assert np.abs(rep.conserved[-1]["momentum"]).max() < 1e-12
     # the density stays near 1 (the report's L1(rho) over r < 0.5, area 0.785)
     assert rep.final_errors["rho"] < 0.02
+
+
+def test_the_recommended_switch_cuts_the_error_and_is_still_suspect():
+    """The scene's default scheme (cullen-dehnen) at 32^2: L1(v_phi) 0.148 against
+    constant alpha's 0.193, still over the check's 0.08."""
+    sc = get_scenario("gresho")
+    params = sc.resolve({"n": 32})
+    assert params["scheme"] == "cullen-dehnen"
+    sim = sc.build(params)
+    rep = sim.run(sc.t_end(params), sc.output_times(params))
+    c = {c["name"]: c for c in rep.checks}["gresho-vphi"]
+    print(c["detail"])
+    assert c["value"] == pytest.approx(0.1481, abs=2e-3)
+    assert rep.status == "suspect" and rep.failed_checks == ["gresho-vphi"]
+    # the switch's alpha is evolved, at CFL 0.3 the integration drifts more (7.8e-4)
+    assert rep.energy_drift < 2e-3
+    assert np.abs(rep.conserved[-1]["momentum"]).max() < 1e-12
 
 
 def test_study_takes_the_vortex_error_as_its_metric(tmp_path):

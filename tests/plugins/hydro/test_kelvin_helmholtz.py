@@ -58,7 +58,7 @@ def test_the_check_passes_the_linear_rate_and_fails_a_slow_or_a_fast_growth():
 def test_todays_scheme_does_not_grow_the_mode():
     """n = 32 (the layers 0.8 spacings wide), alpha = 1: far below the linear rate."""
     sc = get_scenario("kelvin-helmholtz")
-    params = sc.resolve({"n": 32, "t_end": 1.0, "n_outputs": 20})
+    params = sc.resolve({"n": 32, "t_end": 1.0, "n_outputs": 20, "scheme": "monaghan"})
     sim = sc.build(params)
     rep = sim.run(sc.t_end(params), sc.output_times(params))
     c = {c["name"]: c for c in rep.checks}["kh-growth"]

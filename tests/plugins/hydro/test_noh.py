@@ -39,7 +39,7 @@ def run(overrides):
 
 def test_cylindrical_implosion_misses_the_plateau_by_wall_heating():
     """2D, n = 100: plateau 14.95 against 16 (-6.6 %): over the 5 % the check allows."""
-    sc, params, sim, rep = run({})
+    sc, params, sim, rep = run({"scheme": "monaghan"})
     c = {c["name"]: c for c in rep.checks}["noh-plateau"]
     print(c["detail"])
     assert c["value"] == pytest.approx(0.0656, abs=3e-3)
@@ -57,7 +57,8 @@ def test_cylindrical_implosion_misses_the_plateau_by_wall_heating():
 
 def test_spherical_implosion_on_a_small_lattice_is_suspect():
     """3D on a 24^3 lattice to t = 0.55 (7208 particles): far from the plateau of 64."""
-    sc, params, sim, rep = run({"dim": 3, "n": 24, "t_end": 0.55, "n_outputs": 1})
+    sc, params, sim, rep = run({"dim": 3, "n": 24, "t_end": 0.55, "n_outputs": 1,
+                                  "scheme": "monaghan"})
     c = {c["name"]: c for c in rep.checks}["noh-plateau"]
     print(sim.particles.n, c["detail"])
     assert rep.status == "suspect" and "noh-plateau" in rep.failed_checks
@@ -69,7 +70,7 @@ def test_spherical_implosion_on_a_small_lattice_is_suspect():
 @pytest.mark.slow
 def test_spherical_implosion_at_the_default_32_cubed():
     """The default 3D run (17256 particles): plateau 20.9 against 64 (-67 %)."""
-    sc, params, sim, rep = run({"dim": 3})
+    sc, params, sim, rep = run({"dim": 3, "scheme": "monaghan"})
     c = {c["name"]: c for c in rep.checks}["noh-plateau"]
     print(c["detail"])
     assert c["value"] == pytest.approx(0.673, abs=0.01)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from sphkit import MonaghanViscosity, get_scenario
+from sphkit.switches import RECOMMENDED, CullenDehnenViscosity, scheme_viscosity
 from sphkit_hydro import _scheme
 
 SCENES = {"gresho": {"n": 16}, "acoustic-wave": {"n": 16}, "noh": {"n": 40},
@@ -15,10 +16,23 @@ SCENES = {"gresho": {"n": 16}, "acoustic-wave": {"n": 16}, "noh": {"n": 40},
 def test_the_scene_builds_its_viscosity_from_the_scheme_params(name):
     sc = get_scenario(name)
     assert set(_scheme.scheme_params()) <= set(sc.params)
-    params = sc.resolve({**SCENES[name], "alpha": 0.3, "beta": 0.7})
+    params = sc.resolve({**SCENES[name], "alpha": 0.3, "beta": 0.7, "scheme": "monaghan"})
     sim = sc.build(params)
     assert sim.viscosity == MonaghanViscosity(alpha=0.3, beta=0.7)
     assert sim.viscosity == _scheme.viscosity(params)
-    # the defaults are today's scheme: constant alpha = 1, beta = 2
+    # the constant coefficients' defaults: alpha = 1, beta = 2
     d = sc.resolve(SCENES[name])
     assert (d["alpha"], d["beta"]) == (1.0, 2.0)
+    # the 2D/3D test scenes run the recommended switch; the 1D sound wave the constant one
+    want = "monaghan" if name == "acoustic-wave" else RECOMMENDED
+    assert d["scheme"] == want
+    assert sc.build(d).viscosity == scheme_viscosity(want)
+
+
+def test_the_recommended_scheme_is_the_cullen_dehnen_switch():
+    """What the 2D/3D scenes run by default: SPHENIX's simplified switch, no conduction."""
+    assert RECOMMENDED == "cullen-dehnen"
+    visc = scheme_viscosity(RECOMMENDED)
+    assert isinstance(visc, CullenDehnenViscosity) and not getattr(visc, "conducts", False)
+    for name in ("sod", "shock-tube", "sedov", "acoustic-wave"):
+        assert get_scenario(name).resolve({})["scheme"] == "monaghan", name

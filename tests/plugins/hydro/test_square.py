@@ -30,7 +30,7 @@ def test_the_set_up_is_in_pressure_equilibrium_with_equal_masses():
 
 
 def test_todays_scheme_rounds_the_square():
-    sc, params, sim, rep = run({"n": 32})
+    sc, params, sim, rep = run({"n": 32, "scheme": "monaghan"})
     c = {c["name"]: c for c in rep.checks}["square-shape"]
     print(c["detail"])
     assert rep.status == "suspect" and rep.failed_checks == ["square-shape"]
