@@ -41,6 +41,15 @@ def viscosity(params: dict):
     return scheme_viscosity(params["scheme"], params["alpha"], params["beta"])
 
 
+def label(params: dict) -> str:
+    """The scheme as a figure's title names it: ``monaghan, alpha = 1`` for the
+    constant-coefficient schemes, the name alone for a switch."""
+    name = params["scheme"]
+    if name in ("monaghan", "balsara", "signal"):
+        return f"{name}, alpha = {params['alpha']:g}"
+    return name
+
+
 def check_value(directory, check, key):
     """``{key: the named check's value}`` from the run's report.json (``{}`` if absent)."""
     import json

@@ -42,7 +42,7 @@ from sphkit.smoothing import AdaptiveH
 from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
 
-from ._scheme import check_scheme, scheme_params, viscosity
+from ._scheme import check_scheme, label, scheme_params, viscosity
 
 __all__ = ["GreshoVortex", "GreshoProfile", "gresho_vphi", "gresho_pressure"]
 
@@ -176,7 +176,7 @@ class GreshoVortex(Scenario):
 
     def figures(self, recorder, params, directory):
         return [vphi_figure(recorder, directory, f"gresho: n = {params['n']} per side, "
-                                                 f"alpha = {params['alpha']:g}")]
+                                                 f"{label(params)}")]
 
 
 class GreshoProfile(Check):

@@ -42,7 +42,7 @@ from sphkit.smoothing import AdaptiveH
 from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
 
-from ._scheme import check_scheme, scheme_params, viscosity
+from ._scheme import check_scheme, label, scheme_params, viscosity
 
 __all__ = ["KelvinHelmholtz", "KHGrowth"]
 
@@ -161,7 +161,7 @@ class KelvinHelmholtz(Scenario):
         ax.set_ylabel("M")
         ax.set_ylim(1e-4, 1.0)
         ax.legend(fontsize=8)
-        ax.set_title(f"kelvin-helmholtz: n = {params['n']}, alpha = {params['alpha']:g}",
+        ax.set_title(f"kelvin-helmholtz: n = {params['n']}, {label(params)}",
                      fontsize=9)
         out = [save_figure(fig, Path(directory) / "growth.png")]
         fr = recorder.frames[-1]

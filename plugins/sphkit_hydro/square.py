@@ -25,7 +25,7 @@ from sphkit.smoothing import AdaptiveH
 from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
 
-from ._scheme import check_scheme, scheme_params, viscosity
+from ._scheme import check_scheme, label, scheme_params, viscosity
 
 __all__ = ["SquareTest", "SquareShape"]
 
@@ -151,7 +151,7 @@ class SquareTest(Scenario):
             ax.set_aspect("equal")
             ax.set_title(f"t = {recorder.times[k]:.3g}", fontsize=9)
             fig.colorbar(sc, ax=ax, label=r"$\rho$")
-        fig.suptitle(f"square: n = {params['n']}, alpha = {params['alpha']:g}", fontsize=9)
+        fig.suptitle(f"square: n = {params['n']}, {label(params)}", fontsize=9)
         return [save_figure(fig, Path(directory) / "square.png")]
 
 

@@ -36,3 +36,9 @@ def test_the_recommended_scheme_is_the_cullen_dehnen_switch():
     assert isinstance(visc, CullenDehnenViscosity) and not getattr(visc, "conducts", False)
     for name in ("sod", "shock-tube", "sedov", "acoustic-wave"):
         assert get_scenario(name).resolve({})["scheme"] == "monaghan", name
+
+
+def test_figure_titles_name_the_scheme_and_alpha_only_where_it_is_constant():
+    assert _scheme.label({"scheme": "monaghan", "alpha": 1.0}) == "monaghan, alpha = 1"
+    assert _scheme.label({"scheme": "balsara", "alpha": 0.5}) == "balsara, alpha = 0.5"
+    assert _scheme.label({"scheme": "cullen-dehnen", "alpha": 1.0}) == "cullen-dehnen"
