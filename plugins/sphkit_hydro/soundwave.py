@@ -46,6 +46,17 @@ def wave_mode(x, v):
     return complex(2.0 / len(x) * np.sum(v * np.exp(-1j * K * x)))
 
 
+def wave_noise(x, v):
+    r"""How much of the velocity is not the wave: :math:`\langle|v_i - \mathrm{Re}(a
+    e^{ikx_i})|\rangle / \langle|\mathrm{Re}(a e^{ikx_i})|\rangle` with :math:`a`
+    the mode (:func:`wave_mode`); 0 for a pure wave, infinite without one."""
+    x = np.asarray(x, float).reshape(len(v), -1)[:, 0]
+    v = np.asarray(v, float).reshape(len(x), -1)[:, 0]
+    wave = np.real(wave_mode(x, v) * np.exp(1j * K * x))
+    size = float(np.abs(wave).mean())
+    return float(np.abs(v - wave).mean()) / size if size > 0 else math.inf
+
+
 class SoundWave(Scenario):
     """A travelling sound wave in a periodic 1D box, run for many periods."""
 
@@ -156,20 +167,27 @@ class SoundWave(Scenario):
 
 class SoundAmplitude(Check):
     r"""The wave keeps its amplitude: at the end, :math:`|a(t)|/|a(0)|` within
-    ``tolerance`` (0.1) of linear acoustics' 1.
+    ``tolerance`` (0.1) of linear acoustics' 1, and the velocity is still the
+    wave: what is not its mode (:func:`wave_noise`) at most ``noise`` (1/2)
+    of the mode.
 
     :math:`a` is the wave's Fourier mode in the velocity (:func:`wave_mode`),
     measured at every output; the phase :math:`\arg[a(t) e^{ikc_0t}/a(0)]`
     (the dispersion's lag) is reported. A non-dissipative scheme keeps the
     amplitude to a fraction of a percent over ten periods (measured without
     viscosity, docs/hydro-tests.md); a constant ``alpha = 1`` damps it in
-    every compression.
+    every compression. The second condition catches the opposite failure:
+    with alpha near 0 (no viscosity, or a switch that has decayed) the leapfrog
+    at CFL 0.3 lets the lattice's short waves grow until they outweigh the
+    wave, while its mode still looks kept (at 128 per wavelength with
+    ``cullen-dehnen`` the velocity off the mode is 3.1 times the mode after 10
+    periods, 0.24 at CFL 0.15).
     """
 
     name = "sound-amplitude"
 
-    def __init__(self, params, tolerance=0.1):
-        self.params, self.tolerance = params, float(tolerance)
+    def __init__(self, params, tolerance=0.1, noise=0.5):
+        self.params, self.tolerance, self.noise = params, float(tolerance), float(noise)
         self.rows = []
         self._a0 = None
 
@@ -199,13 +217,20 @@ class SoundAmplitude(Check):
         if self._a0 is None or not abs(self._a0) > 0:
             return self._result(None, None, self.tolerance, "not judged: no wave at the start")
         t, ratio, phase = self.measure(sim)
-        ok = abs(ratio - 1.0) <= self.tolerance
+        noise = wave_noise(sim.particles.x, sim.particles.v)
+        kept = abs(ratio - 1.0) <= self.tolerance
+        clean = noise <= self.noise
         periods = t      # c0 = 1, wavelength 1
         detail = (f"amplitude after {periods:.3g} periods {ratio:.4g} of the start's (linear "
-                  f"acoustics: 1), phase lag {phase:.3g} rad")
+                  f"acoustics: 1), phase lag {phase:.3g} rad, velocity off the mode "
+                  f"{noise:.3g} of it")
         if len(self.rows) > 1:
             detail += "; by period: " + ", ".join(f"{a:.3g}" for _, a, _ in self.rows)
-        if not ok:
+        if not kept:
             detail += (f": off by more than {self.tolerance:g} (the scheme damps or "
                        "amplifies the wave: its viscosity acts on sound)")
-        return self._result(ok, ratio, 1.0 - self.tolerance, detail)
+        if not clean:
+            detail += (f"{';' if not kept else ':'} the velocity off the wave's mode is over "
+                       f"{self.noise:g} of it (the lattice's short waves grew: an unstable "
+                       "step with little viscosity; a smaller cfl)")
+        return self._result(kept and clean, ratio, 1.0 - self.tolerance, detail)

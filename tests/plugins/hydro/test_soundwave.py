@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sphkit import ParameterError, get_scenario
-from sphkit_hydro.soundwave import wave_mode
+from sphkit_hydro.soundwave import wave_mode, wave_noise
 
 
 def run(overrides):
@@ -56,6 +56,33 @@ def test_without_viscosity_the_wave_keeps_its_amplitude():
     err = [e["rho"] / (2 * params["amplitude"] / np.pi) for e in rep.errors]
     print("L1(rho) / wave", err)
     assert err[0] < 0.01 and err[1] < 0.05 and err[-1] < 0.5
+
+
+def test_wave_noise_is_what_is_not_the_mode():
+    """0 for the pure mode; a known share for the mode plus a zig-zag of the lattice."""
+    x = (np.arange(64) + 0.5) / 64
+    v = 1e-3 * np.sin(2 * np.pi * x)
+    assert wave_noise(x, v) == pytest.approx(0.0, abs=1e-12)
+    zig = 5e-4 * (-1.0) ** np.arange(64)          # orthogonal to the mode on the lattice
+    # mean |zig| / mean |mode| = 5e-4 / (2e-3 / pi)
+    assert wave_noise(x, v + zig) > 0.5
+    assert wave_noise(x, v + 0.2 * zig) == pytest.approx(
+        np.abs(0.2 * zig).mean() / np.abs(v).mean(), rel=0.3)
+
+
+def test_a_wave_turned_to_noise_is_suspect_though_its_mode_is_kept():
+    """128 per wavelength with the switch (alpha near 0) at CFL 0.3: the mode is kept
+    (1.05) but the lattice's short waves grew to 3.1 times it; at CFL 0.15 they do not."""
+    sc, params, sim, rep = run({"n": 128, "scheme": "cullen-dehnen"})
+    c = {c["name"]: c for c in rep.checks}["sound-amplitude"]
+    print(c["detail"])
+    assert abs(c["value"] - 1.0) < 0.1                  # the amplitude alone would pass
+    assert rep.status == "suspect" and rep.failed_checks == ["sound-amplitude"]
+    assert "velocity off the wave's mode is over 0.5" in c["detail"]
+    assert wave_noise(sim.particles.x, sim.particles.v) > 2.0
+    sc, params, sim, rep = run({"n": 128, "scheme": "cullen-dehnen", "cfl": 0.15})
+    assert rep.status == "ok", rep.failed_checks
+    assert wave_noise(sim.particles.x, sim.particles.v) < 0.3
 
 
 @pytest.mark.parametrize("over, match", [
