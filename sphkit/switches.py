@@ -23,8 +23,8 @@ the planet scenes keep ``monaghan`` (see ``docs/hydro-tests.md``). It is
 chosen on measured grounds: against constant alpha it keeps a sound wave
 (0.99 of the amplitude after 10 periods against 0.47), grows the
 Kelvin-Helmholtz mode within 20 % of the linear rate, cuts the Gresho
-vortex's error by 30 %, and leaves every Riemann problem's error within 5 %
-of today's; conduction (``sphenix``) is not in it, because this simplified
+vortex's error by 30 %, and raises no Riemann problem's error by more than
+4 % over today's (it falls on four of the six presets); conduction (``sphenix``) is not in it, because this simplified
 conduction smears the contact of the strong blasts (Toro's tests 3 and 4:
 twice the error) although it keeps the square's corners.
 
