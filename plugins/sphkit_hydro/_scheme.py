@@ -13,7 +13,7 @@ from sphkit.errors import ParameterError
 from sphkit.scenarios import Param
 from sphkit.switches import SCHEMES, scheme_param, scheme_viscosity
 
-__all__ = ["scheme_params", "viscosity", "check_scheme", "check_value"]
+__all__ = ["scheme_params", "viscosity", "check_scheme", "check_value", "label"]
 
 
 def scheme_params(alpha: float = 1.0, beta: float = 2.0, scheme: str = "monaghan") -> dict:
