@@ -38,6 +38,10 @@ def cases():
         Case("sedov-2d-inviscid", "sedov", {"n": 32, "alpha": 0.0, "beta": 0.0}, "suspect",
              "the same without artificial viscosity: the gas streams through itself, no "
              "shock; must not be ok"),
+        Case("sedov-3d", "sedov", {"dim": 3, "n": 32}, "suspect",
+             "the spherical blast on 32^3 (individual time steps): the shock within 0.6 h0 "
+             "of the similarity solution's radius, but its density peak 0.24 of the jump "
+             "(the check asks 1/3; 48^3 reaches 0.30 at its first output); must not be ok"),
     ]
     expect = {"leapfrog": "ok", "rk4": "ok", "heun": "ok", "euler": "suspect",
               "solve_ivp": "failed"}
