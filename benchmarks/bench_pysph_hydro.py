@@ -44,9 +44,10 @@ monaghan, cullen-dehnen, sphenix), ``--pysph-schemes`` for the example's
 ``--scheme`` (default: the ones listed in ``PYSPH_SCHEMES`` per test, each
 example's own default among them; ``mpm:fixed-dt`` is mpm with
 ``--no-adaptive-timestep``, i.e. the example's fixed step: in the Noh
-example mpm's adaptive step of the cold gas at t = 0 is the whole run). Each PySPH scheme runs with the
-parameters its example gives it (kernel, h factor, switches, fixed or
-adaptive step); ``--pysph-kernel`` overrides the kernel.
+example mpm's adaptive step of the cold gas at t = 0 is the whole run).
+Each PySPH scheme runs with the parameters its example gives it (kernel,
+h factor, switches, fixed or adaptive step); ``--pysph-kernel`` overrides
+the kernel.
 
 Both codes run serially: PySPH ``--no-openmp``, sphkit ``--threads 1``
 (``--threads`` changes both). Before each measured run, each configuration
