@@ -87,6 +87,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_pysph_3d import pysph_versions  # noqa: E402  (the same versions line)
 
 DEFAULT_PYSPH_PYTHON = "/tmp/pysph-venv/bin/python"
 DEFAULT_PYSPH_HOME = "/tmp/pysph-bench-home"
@@ -234,17 +237,6 @@ def _timed(cmd, env=None, timeout=None) -> dict:
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     return {"rc": rc, "wall": wall, "cpu": cpu, "out": out}
-
-
-def pysph_versions(python: str) -> str | None:
-    code = ("import pysph, numpy, Cython, compyle, sys; print('pysph', pysph.__version__, "
-            "'numpy', numpy.__version__, 'Cython', Cython.__version__, "
-            "'compyle', compyle.__version__, 'python', sys.version.split()[0])")
-    try:
-        r = subprocess.run([python, "-c", code], capture_output=True, text=True, timeout=120)
-    except (OSError, subprocess.TimeoutExpired):
-        return None
-    return r.stdout.strip() if r.returncode == 0 else None
 
 
 def run_pysph(a, test: str, scheme: str, cfg: dict, dim: int, work: Path) -> dict:
