@@ -19,7 +19,7 @@ import attrs
 
 from .errors import ParameterError, ScenarioNotFound, did_you_mean
 
-__all__ = ["Param", "Scenario", "ScenarioRegistry", "registry", "get_scenario",
+__all__ = ["Param", "Scenario", "check_positive", "ScenarioRegistry", "registry", "get_scenario",
            "ENTRY_POINT_GROUP"]
 
 ENTRY_POINT_GROUP = "sphkit.scenarios"
@@ -74,6 +74,14 @@ class Param:
                                  f"{did_you_mean(value, self.choices)}; expected one of "
                                  f"{', '.join(map(str, self.choices))}")
         return value
+
+
+def check_positive(params: dict, names) -> None:
+    """Refuse any of the parameters ``names`` that is not > 0 (a ParameterError
+    naming it and its value; NaN is refused, inf passes)."""
+    for k in names:
+        if not params[k] > 0:
+            raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
 
 
 def _integer(value) -> int:

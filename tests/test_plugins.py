@@ -22,7 +22,7 @@ import xml.etree.ElementTree as ET
 import pytest
 
 from sphkit import Scenario, ScenarioNotFound, get_scenario
-from sphkit.errors import SphkitError
+from sphkit.errors import ParameterError, SphkitError
 
 SPHKIT = os.path.join(os.path.dirname(sys.executable), "sphkit")
 
@@ -209,3 +209,12 @@ def test_registry_in_process_rejects_non_scenario(tmp_path, monkeypatch):
     cls = reg["my-tube"]
     assert issubclass(cls, Scenario) and cls.name == "my-tube"
     sys.modules.pop("mytube", None)
+
+
+def test_check_positive_names_the_first_parameter_not_above_zero():
+    from sphkit.scenarios import check_positive
+
+    check_positive({"a": 1.0, "b": float("inf")}, ("a", "b"))      # inf passes, as before
+    for bad in (0.0, -2.0, float("nan")):
+        with pytest.raises(ParameterError, match=rf"^b = {bad!r}; expected > 0$"):
+            check_positive({"a": 1.0, "b": bad, "c": -1.0}, ("a", "b", "c"))

@@ -35,7 +35,7 @@ import numpy as np
 
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 
 __all__ = ["EarthImpact", "AngularMomentumDrift", "LargestRemnant", "M_MOON", "L_EM",
            "moon_mass_estimate"]
@@ -175,9 +175,7 @@ class EarthImpact(Scenario):
     }
 
     def check(self, params):
-        for k in ("M_target", "M_impactor", "t_before", "eta"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("M_target", "M_impactor", "t_before", "eta"))
         if params["M_impactor"] > params["M_target"]:
             raise ParameterError(f"M_impactor = {params['M_impactor']!r} > M_target = "
                                  f"{params['M_target']!r}; expected the target the larger")

@@ -19,7 +19,7 @@ from sphkit import (AdaptiveH, CubicSpline, IdealGas, MonaghanViscosity, Particl
                     Simulation, get_integrator)
 from sphkit.errors import ParameterError
 from sphkit.ics import lattice_sphere, stretched_sphere
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 
 __all__ = ["EvrardCollapse", "evrard_particles"]
 
@@ -56,9 +56,7 @@ class EvrardCollapse(Scenario):
         if params["n"] < 100:
             raise ParameterError(f"n = {params['n']}; expected >= 100 (fewer cannot "
                                  "resolve the bounce)")
-        for k in ("u0", "eta", "t_end"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("u0", "eta", "t_end"))
         from sphkit.memory import check_memory
         from sphkit.smoothing import check_smoothing_factor, expected_neighbours
         check_smoothing_factor(params["eta"], CubicSpline(3), "eta", params["n"])

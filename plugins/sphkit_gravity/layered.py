@@ -47,7 +47,7 @@ import numpy as np
 
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 
 __all__ = ["LayeredPlanet", "Drift", "RadiusDrift", "CentralDensityDrift", "t_dyn"]
 
@@ -165,9 +165,7 @@ class LayeredPlanet(Scenario):
     }
 
     def check(self, params):
-        for k in ("M", "eta", "heat_u", "drift_limit", "mixing_limit"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("M", "eta", "heat_u", "drift_limit", "mixing_limit"))
         if not 0 <= params["core_fraction"] < 1:
             raise ParameterError(f"core_fraction = {params['core_fraction']!r}; expected "
                                  "0 <= core_fraction < 1")

@@ -13,7 +13,7 @@ import numpy as np
 from sphkit import IdealGas, TimestepPolicy
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
 
 from .planet import code_units, planet_simulation, polytrope_density
@@ -152,9 +152,7 @@ class _PlanetBase(Scenario):
         if not 0 < params["theta"] <= 1.5:
             raise ParameterError(f"theta = {params['theta']!r}; expected 0 < theta <= 1.5 "
                                  "(0.6 is the default; smaller is more accurate)")
-        for k in ("relax_tol", "relax_tau", "eta", "t_end"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("relax_tol", "relax_tau", "eta", "t_end"))
         from sphkit import CubicSpline
         from sphkit.memory import check_memory
         from sphkit.smoothing import check_smoothing_factor, expected_neighbours
@@ -189,9 +187,7 @@ class PlanetScenario(_PlanetBase):
 
     def check(self, params):
         super().check(params)
-        for k in ("mass", "radius"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("mass", "radius"))
 
     def build(self, params):
         omega = self.spin(params)
@@ -257,9 +253,7 @@ class PlanetCollision(_PlanetBase):
 
     def check(self, params):
         super().check(params)
-        for k in ("mass1", "mass2", "radius1", "radius2", "v_contact"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("mass1", "mass2", "radius1", "radius2", "v_contact"))
         if not 0 <= params["b"] <= 1:
             raise ParameterError(f"b = {params['b']!r}; expected 0 <= b <= 1 (units of R1+R2)")
         if not params["separation"] >= 1:

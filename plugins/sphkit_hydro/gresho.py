@@ -37,7 +37,7 @@ from sphkit import Box, IdealGas, Particles, Simulation, TimestepPolicy, get_int
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
 from sphkit.ics import cubic_lattice, lattice_axis
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 from sphkit.smoothing import AdaptiveH
 from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
@@ -110,9 +110,7 @@ class GreshoVortex(Scenario):
         if params["n"] > 2048:
             raise ParameterError(f"n = {params['n']} is {params['n'] ** 2} particles; "
                                  "expected at most 2048 per side on one machine")
-        for k in ("gamma", "h_factor", "cfl"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("gamma", "h_factor", "cfl"))
         if not params["gamma"] > 1:
             raise ParameterError(f"gamma = {params['gamma']}; expected > 1")
         from sphkit.memory import check_memory

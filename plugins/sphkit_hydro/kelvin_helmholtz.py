@@ -37,7 +37,7 @@ from sphkit import Box, IdealGas, Particles, Simulation, TimestepPolicy, get_int
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
 from sphkit.ics import cubic_lattice, lattice_axis
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 from sphkit.smoothing import AdaptiveH
 from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
@@ -81,9 +81,7 @@ class KelvinHelmholtz(Scenario):
                                  "L = 0.025, need a few spacings)")
         if n > 2048:
             raise ParameterError(f"n = {n}; expected at most 2048 per side on one machine")
-        for k in ("contrast", "L", "pressure", "seed_amplitude", "h_factor", "cfl"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("contrast", "L", "pressure", "seed_amplitude", "h_factor", "cfl"))
         if not params["L"] <= 0.1:
             raise ParameterError(f"L = {params['L']}; expected <= 0.1 (the layers at y = 1/4 "
                                  "and 3/4 must stay apart)")

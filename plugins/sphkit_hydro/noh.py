@@ -29,7 +29,7 @@ from sphkit import IdealGas, Particles, Simulation, TimestepPolicy, get_integrat
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
 from sphkit.ics import cubic_lattice, lattice_axis
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 from sphkit.smoothing import AdaptiveH
 from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
@@ -92,9 +92,7 @@ class NohImplosion(Scenario):
         if n ** d > 4_000_000:
             raise ParameterError(f"n = {n} in {d}D is {n ** d} lattice points; expected at "
                                  "most 4e6 on one machine")
-        for k in ("gamma", "p0", "h_factor", "cfl"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("gamma", "p0", "h_factor", "cfl"))
         if not params["gamma"] > 1:
             raise ParameterError(f"gamma = {params['gamma']}; expected > 1")
         if not params["p0"] <= 1e-3:

@@ -20,7 +20,7 @@ from sphkit import (Box, IdealGas, Particles, Simulation, TimestepPolicy,
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
 from sphkit.ics import cubic_lattice, lattice_axis
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 from sphkit.switches import scheme_param, scheme_viscosity
 from sphkit.smoothing import AdaptiveH
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
@@ -83,9 +83,7 @@ class SedovBlast(Scenario):
             raise ParameterError(f"n = {params['n']} in {params['dim']}D is "
                                  f"{params['n'] ** params['dim']} particles; expected at most "
                                  "4e6 on one machine")
-        for k in ("gamma", "energy", "rho0", "p_ratio", "h_factor", "cfl"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("gamma", "energy", "rho0", "p_ratio", "h_factor", "cfl"))
         from sphkit.memory import check_memory
         from sphkit.smoothing import check_smoothing_factor, expected_neighbours
         kernel = get_kernel(params["kernel"], params["dim"])

@@ -38,7 +38,7 @@ import numpy as np
 
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 
 __all__ = ["MaterialSlab", "PressureSpread", "density_at"]
 
@@ -136,9 +136,7 @@ class MaterialSlab(Scenario):
         if params["inner"] == params["outer"]:
             raise ParameterError(f"inner = outer = {params['inner']!r}; expected two "
                                  "materials")
-        for k in ("P0", "T", "mixing_limit", "pressure_limit", "eta"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("P0", "T", "mixing_limit", "pressure_limit", "eta"))
 
     def swift_units(self, params):
         return {"length": 100.0, "mass": 1000.0, "time": 1.0}

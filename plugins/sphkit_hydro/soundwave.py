@@ -26,7 +26,7 @@ import numpy as np
 from sphkit import Box, IdealGas, Particles, Simulation, TimestepPolicy, get_integrator, get_kernel
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 from sphkit.smoothing import AdaptiveH
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
 
@@ -89,9 +89,7 @@ class SoundWave(Scenario):
         if not 0 < params["amplitude"] <= 0.01:
             raise ParameterError(f"amplitude = {params['amplitude']}; expected 0 < A <= 0.01 "
                                  "(the reference is linear acoustics)")
-        for k in ("h_factor", "cfl", "periods"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("h_factor", "cfl", "periods"))
         if not params["gamma"] > 1:
             raise ParameterError(f"gamma = {params['gamma']}; expected > 1")
         if params["periods"] > 1000:

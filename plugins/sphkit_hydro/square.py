@@ -20,7 +20,7 @@ from sphkit import Box, IdealGas, Particles, Simulation, TimestepPolicy, get_int
 from sphkit.checks import Check
 from sphkit.errors import ParameterError
 from sphkit.ics import cubic_lattice, lattice_axis
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 from sphkit.smoothing import AdaptiveH
 from sphkit.switches import RECOMMENDED
 from sphkit.timestep import CFL, EnergyCriterion, ForceCriterion
@@ -73,9 +73,7 @@ class SquareTest(Scenario):
             raise ParameterError(f"contrast = {params['contrast']}; expected 4 (or 1, 9, 16: "
                                  "equal masses need a whole number of lattice refinements, "
                                  "contrast = k^2)")
-        for k in ("pressure", "h_factor", "cfl"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("pressure", "h_factor", "cfl"))
         if not params["gamma"] > 1:
             raise ParameterError(f"gamma = {params['gamma']}; expected > 1")
         from sphkit.memory import check_memory

@@ -23,7 +23,7 @@ import numpy as np
 from sphkit import Box, CubicSpline, Particles, Simulation, Tait, TimestepPolicy, get_integrator
 from sphkit.checks import ScaledError
 from sphkit.errors import ParameterError
-from sphkit.scenarios import Param, Scenario
+from sphkit.scenarios import Param, Scenario, check_positive
 from sphkit.smoothing import ConstantH
 from sphkit.timestep import CFL, ForceCriterion
 
@@ -60,9 +60,7 @@ class TaitPulse(Scenario):
         if not params["width"] >= 4 * dx:
             raise ParameterError(f"width = {params['width']} m spans fewer than 4 particle "
                                  f"spacings ({dx:.3g} m); expected width >= {4 * dx:.3g}")
-        for k in ("c0", "rho0", "h_factor", "cfl", "crossings"):
-            if not params[k] > 0:
-                raise ParameterError(f"{k} = {params[k]!r}; expected > 0")
+        check_positive(params, ("c0", "rho0", "h_factor", "cfl", "crossings"))
         if params["dt"] < 0:
             raise ParameterError(f"dt = {params['dt']}; expected >= 0 (0 = adaptive)")
         from sphkit.memory import check_memory
