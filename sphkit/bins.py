@@ -91,6 +91,76 @@ def _predict(rho, h, rate, dt, adaptive, dim):
     return rp, hp
 
 
+def _drift_loop(x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale, xo, vp, up, wp):
+    """The drift and the prediction of :meth:`BinnedLeapfrog.advance` in one pass
+    (the numpy expressions' arithmetic, element by element): ``xo = x + step
+    vh`` and ``vp, up, wp = vh, uh, wh + lag (a, du, dw)``, ``lag`` each
+    particle's time from its step's middle to ``ti``."""
+    n, d = x.shape
+    nw = wh.shape[1]
+    for i in range(n):
+        lag = (float(ti - ti_beg[i]) - 0.5 * float(ti_end[i] - ti_beg[i])) * scale
+        for k in range(d):
+            xo[i, k] = x[i, k] + step * vh[i, k]
+            vp[i, k] = vh[i, k] + lag * a[i, k]
+        up[i] = uh[i] + lag * du[i]
+        for k in range(nw):
+            wp[i, k] = wh[i, k] + lag * dw[i, k]
+
+
+def _predict_loop(rho, h, rate, ti_ev, ti, scale, adaptive, dim, rp, hp):
+    """:func:`_predict` in one pass (its arithmetic, element by element)."""
+    for i in range(rho.shape[0]):
+        r = rho[i]
+        rp[i] = r
+        hp[i] = h[i]
+        if rate[i] != 0.0:
+            q = min(max(r + rate[i] * ((ti - ti_ev[i]) * scale), 0.5 * r), 2.0 * r)
+            rp[i] = q
+            if adaptive:
+                f = r / q
+                if dim == 2:
+                    f = np.sqrt(f)
+                elif dim == 3:
+                    f = f ** (1.0 / 3.0)
+                hp[i] = h[i] * f
+
+
+_LOOPS = None
+
+
+def _loops():
+    """The two loops above compiled (numba, cached on disk): for scenes on the
+    compiled engine only, which has imported numba already."""
+    global _LOOPS
+    if _LOOPS is None:
+        import numba
+        jit = numba.njit(cache=True, nogil=True)
+        _LOOPS = (jit(_drift_loop), jit(_predict_loop))
+    return _LOOPS
+
+
+def _drift(sim, x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale):
+    """``(x + step vh, vh + lag a, uh + lag du, wh + lag dw)``: every particle
+    drifted to tick ``ti`` and its values predicted there; compiled where the
+    scene's engine is (the same numbers, bit for bit), numpy elsewhere."""
+    if sim._engine is None:
+        lag = ((ti - ti_beg) - 0.5 * (ti_end - ti_beg)) * scale
+        return (x + step * vh, vh + lag[:, None] * a, uh + lag * du, wh + lag[:, None] * dw)
+    out = (np.empty_like(x), np.empty_like(vh), np.empty_like(uh), np.empty_like(wh))
+    _loops()[0](x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale, *out)
+    return out
+
+
+def _predicted(sim, rho, h, rate, ti_ev, ti, scale, adaptive, dim):
+    """:func:`_predict` at tick ``ti``, compiled where the scene's engine is."""
+    if sim._engine is None or dim not in (1, 2, 3):
+        return _predict(rho, h, rate, (ti - ti_ev) * scale, adaptive, dim)
+    rp, hp = np.empty_like(rho), np.empty_like(h)
+    _loops()[1](rho, h, rate, ti_ev, ti, scale, adaptive, dim, rp, hp)
+    return rp, (hp if adaptive else h)
+
+
 def pairs_limiter_min(pairs, rows, D):
     """:meth:`Simulation.limiter_min` from a pair list (the numpy path)."""
     D = np.asarray(D, dtype=np.int64)
@@ -192,17 +262,17 @@ class BinnedLeapfrog(Integrator):
         ti = 0
         while True:
             ti_next = int(ti_end.min())
-            x = x + ((ti_next - ti) * scale) * vh
-            dt_sub, ti = (ti_next - ti) * scale, ti_next
+            dt_sub = (ti_next - ti) * scale
+            # drifted to t, and the values there: v_n + a_n (t - t_n) = v_half + a_n (t - t_mid)
+            x, vp, up, wp = _drift(sim, x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti_next,
+                                   dt_sub, scale)
+            ti = ti_next
             t = t1 if ti == ti_max else t0 + ti * scale
             rows = np.flatnonzero(ti_end == ti)
-            # the values at t: v_n + a_n (t - t_n) = v_half + a_n (t - t_mid)
-            lag = ((ti - ti_beg) - 0.5 * (ti_end - ti_beg)) * scale
-            vp, up, wp = vh + lag[:, None] * a, uh + lag * du, wh + lag[:, None] * dw
             if rows.size == n:
                 a, du, dw = sim.derivatives(x, vp, up, wp, t)
             else:
-                rho_p, h_p = _predict(rho_ev, h_ev, rate, (ti - ti_ev) * scale, adaptive, dim)
+                rho_p, h_p = _predicted(sim, rho_ev, h_ev, rate, ti_ev, ti, scale, adaptive, dim)
                 a, du, dw = sim.derivatives_active(x, vp, up, wp, t, rows, rho_p, h_p)
             rho_new = sim.last.rho[rows]
             gap = (ti - ti_ev[rows]) * scale

@@ -333,7 +333,7 @@ class Simulation:
     def set_state(self, x, v, u, w):
         p = self.particles
         if self.box is not None and any(self.box.periodic):
-            x = self.box.wrap(x)
+            x = self.box.wrap(x) if self._engine is None else self._engine.wrap(x)
         # internal arrays of the right shape and dtype: skip the attrs converters
         # (they copy), which would cost a copy of the state every step
         object.__setattr__(p, "x", x)

@@ -270,14 +270,15 @@ class TimestepPolicy:
             dts = np.asarray(c.per_particle(state), dtype=float)
             if movable is not None:
                 dts = np.where(movable, dts, np.inf)
-            if np.isnan(dts).any():
+            # (the minimum is NaN where any value is: one pass, no mask)
+            if dts.size and np.isnan(dts.min()):
                 bad = np.flatnonzero(np.isnan(dts))
                 raise NumericalError(
                     f"timestep constraint '{c.name}' gave dt = nan at particle(s) "
                     f"{format_indices(bad)}; expected a step > 0 (a non-finite h, vsig, a, "
                     "u or du/dt, or h = 0, in the last evaluation)", field="dt", indices=bad)
             less = dts < dt
-            dt = np.where(less, dts, dt)
+            np.copyto(dt, dts, where=less)
             which[less] = k
         return dt, which
 

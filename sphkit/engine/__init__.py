@@ -156,6 +156,7 @@ class CompiledEngine:
         self._since_sort = 0
         self._s = {}
         self._grow = None
+        self._grow_sorted = None    # (order, the clipped growth in that order) for _radii
         #: density passes and resets so far: each replaces the state that
         #: :meth:`near_potential` reads
         self.evaluations = 0
@@ -167,6 +168,8 @@ class CompiledEngine:
         #: the last density pass's rho, omega and zeta (original order): what a
         #: pass over some rows keeps for the others (kept across :meth:`reset`)
         self._prev = {}
+        #: the same in the order of the pass that wrote them (while it holds)
+        self._prev_sorted, self._prev_order = {}, None
         #: the last density pass's velocity-gradient sums (:meth:`density_gradients`)
         self._grads = None
         self._clear_rows()
@@ -202,6 +205,7 @@ class CompiledEngine:
         self._since_sort = 0
         self._s = {}
         self._grow = None
+        self._grow_sorted = None    # (order, the clipped growth in that order) for _radii
         self._clear_rows()
         self.evaluations += 1
 
@@ -225,8 +229,13 @@ class CompiledEngine:
 
     def _wrap(self, x):
         if self.box is not None and self.per.any():
-            return self.box.wrap(x)
+            return self._nb.wrap(self.box, x)
         return x
+
+    def wrap(self, x):
+        """Positions mapped into the periodic box: :meth:`sphkit.pairs.Box.wrap`
+        (bit for bit), compiled; ``x`` itself without periodic axes."""
+        return self._wrap(x)
 
     def _check_radius(self, R, hs):
         """Search radii capped below half the periodic box (minimum image)."""
@@ -348,25 +357,33 @@ class CompiledEngine:
         self._pass = in_pass
         D = self._C - self._Crow[rs]
         own = sup * hs[rs] + 2.0 * D > self.lists.R[rs]
+        reach = sup * hs
+        # each particle's slack with the radii as they are (the rows searched
+        # now take R_new, below)
+        slack = np.minimum(self._Rlow, self.lists.R) - reach
         best = None
         # keep the rows that pass their own test, or search every row read
         # (then no partner's slack need cover a displacement): the fewer searches
-        for bad in (own, np.ones(rs.size, dtype=np.bool_)):
-            R = self.lists.R.copy()
-            first = rs[bad]
-            R[first] = R_new[first]
-            theta = 2.0 * float(D[~bad].max(initial=0.0))
-            J = np.flatnonzero(np.minimum(self._Rlow, R) - sup * hs < theta)
-            if best is None or first.size + J.size < best[1].size + best[2].size:
-                best = R, first, J
-        R, first, J = best
+        for bad in (own, None):
+            first = rs if bad is None else rs[bad]
+            theta = 0.0 if bad is None else 2.0 * float(D[~bad].max(initial=0.0))
+            s_first = np.minimum(self._Rlow[first], R_new[first]) - reach[first]
+            low = slack < theta
+            low[first] = s_first < theta
+            J = np.flatnonzero(low)
+            if best is None or first.size + J.size < best[0].size + best[1].size:
+                best = first, J
+        first, J = best
+        R = self.lists.R.copy()
+        R[first] = R_new[first]
         # a row's search costs 1.4-2.6x a full search's per particle (Sedov 3D
         # 48^3, benchmarks/bench_rows_search.py): searching half the rows costs
         # about a full search; beyond that, search all
         if 2 * (first.size + J.size) > n:
             return None
         R[J] = np.maximum(R[J], R_new[J])
-        first = np.union1d(first, J)
+        if J.size:
+            first = np.union1d(first, J)
         if first.size:
             # (the rows not read this pass are dropped from the lists held)
             self._build_rows(xs, R, hs, first, keep=self._pass)
@@ -410,7 +427,9 @@ class CompiledEngine:
         only the pairs within the kernel's reach are summed, in list order.)"""
         R = float(self.kernel.support) * (1.0 + self.skin) * hs
         g = self._grow
-        if g is not None and g.size == hs.size:
+        if self._grow_sorted is not None and self._grow_sorted[0] is self.order:
+            R *= self._grow_sorted[1]      # (the same numbers, kept in this order)
+        elif g is not None and g.size == hs.size:
             R *= np.fmin(np.fmax(g[self.order], 1.0), 1.5)
         return R
 
@@ -491,6 +510,9 @@ class CompiledEngine:
     def _previous(self, name, n):
         """The last density pass's ``name`` (original order) in the Morton order."""
         prev = self._prev.get(name)
+        kept = self._prev_sorted.get(name)
+        if kept is not None and self._prev_order is self.order and kept.size == n:
+            return kept.copy()           # (the same numbers, already in this order)
         if prev is None or prev.size != n:
             raise ParameterError(f"CompiledEngine.density(rows=...): no previous '{name}' of "
                                  f"{n} particles; expected a pass over all particles first")
@@ -611,7 +633,9 @@ class CompiledEngine:
                 widened = False
             # each h's growth in this solve (by particle): the next build's room
             with np.errstate(invalid="ignore"):
-                self._grow = self._unsort(h_out / h_start)
+                growth = h_out / h_start
+            self._grow = self._unsort(growth)
+            self._grow_sorted = (self.order, np.fmin(np.fmax(growth, 1.0), 1.5))
             if widened and not self._mixed:
                 # radii widened along the way (from a poor guess of h): fit the
                 # lists to the solved h, so that later steps scan no excess
@@ -650,6 +674,8 @@ class CompiledEngine:
                             failed)
         self._prev = {"rho": out.rho, "omega": out.omega,
                       "zeta": None if zeta_s is None else un(zeta_s)}
+        self._prev_order = self.order
+        self._prev_sorted = {"rho": rho, "omega": omega, "zeta": zeta_s}
         return out
 
     @property
@@ -752,6 +778,8 @@ class CompiledEngine:
                 run(mod.softening_zeta, rs.size, s["xs"], s["ms"], s["hs"], s["rho"],
                     L.offsets, L.nbr, self.per, self.L, zeta, rs, nthreads=nt, cost=cost)
                 self._prev["zeta"] = self._unsort(zeta)
+                if self._prev_order is self.order:
+                    self._prev_sorted["zeta"] = zeta
         nx = int(mod.NX)
         if nx:
             if extras is None or np.shape(extras) != (n, nx):
@@ -763,8 +791,12 @@ class CompiledEngine:
         else:
             X = np.empty((n, 0))
         Q = np.empty((n, mod._NQ))
-        run(mod.pair_factors, n, s["xs"], vs, s["ms"], ps, s["rho"], cs, omega, zeta, s["hs"],
-            self.adaptive, X, Q, nthreads=nt if n >= TABLE_SERIAL_BELOW else 1)
+        # the table's rows the pass reads: a pass over some rows reads those
+        # rows and their partners only (the others' are left unwritten)
+        need = rs if rows is None else self._nb.partners(L, rs)
+        run(mod.pair_factors, need.size, s["xs"], vs, s["ms"], ps, s["rho"], cs, omega, zeta,
+            s["hs"], self.adaptive, X, Q, need,
+            nthreads=nt if need.size >= TABLE_SERIAL_BELOW else 1)
         t0 = self.timed("table", t0)
         a = np.zeros((n, self.kernel.dim))
         du = np.zeros(n)
@@ -795,7 +827,7 @@ class CompiledEngine:
         L = self.lists
         run(self.mod.limiter_min, rs.size, s["xs"], s["hs"], L.offsets, L.nbr, self.per,
             self.L, self.adaptive, Ds, g, rs, nthreads=self._nthreads(), cost=cost)
-        return self._unsort(g)[np.asarray(rows, dtype=np.int64)]
+        return g[self._inv[np.asarray(rows, dtype=np.int64)]]
 
     def limiter_wake(self, rows, D, Dnew, factor):
         """For every particle, the smallest new bin ``Dnew`` of an active
@@ -805,7 +837,8 @@ class CompiledEngine:
         s = self._s
         rs, _ = self._rows(rows)
         Ds = np.ascontiguousarray(np.asarray(D, dtype=np.int64)[self.order])
-        Dn = np.ascontiguousarray(np.asarray(Dnew, dtype=np.int64)[self.order])
+        Dn = Ds if Dnew is D else np.ascontiguousarray(np.asarray(Dnew, dtype=np.int64)
+                                                        [self.order])
         w = np.full(self.order.size, int(Ds.max()) + 1, dtype=np.int64)
         L = self.lists
         self.mod.limiter_wake(s["xs"], s["hs"], L.offsets, L.nbr, self.per, self.L,

@@ -457,16 +457,19 @@ _QX = 14
 _NQ = max(16, _QX + NX)
 
 
-def pair_factors(xs, vs, ms, p, rho, c, omega, zeta, hs, adaptive, X, Q, i0, i1):
-    """The rows of :func:`forces`' particle table ``Q`` (columns ``_Q*``), with the
-    per-particle factors computed once rather than once per pair: the pressure
-    term A = p/(Omega rho^2), Z = zeta/Omega (0 without ``zeta``), and the
-    kernel gradient's normalisation sigma/h^(d+1) with 1/h (no power or
-    division per pair; both sides of a pair read the same numbers), and the
-    viscosity's per-particle arguments ``X`` (N, NX) from column ``_QX``.
+def pair_factors(xs, vs, ms, p, rho, c, omega, zeta, hs, adaptive, X, Q, rows, i0, i1):
+    """The rows ``rows[i0:i1]`` of :func:`forces`' particle table ``Q`` (columns
+    ``_Q*``), with the per-particle factors computed once rather than once
+    per pair: the pressure term A = p/(Omega rho^2), Z = zeta/Omega (0
+    without ``zeta``), and the kernel gradient's normalisation sigma/h^(d+1)
+    with 1/h (no power or division per pair; both sides of a pair read the
+    same numbers), and the viscosity's per-particle arguments ``X`` (N, NX)
+    from column ``_QX``. A pass over some rows needs those rows and their
+    partners only.
     """
     with_zeta = zeta.shape[0] == p.shape[0]
-    for i in range(i0, i1):
+    for r in range(i0, i1):
+        i = rows[r]
         for k in range(DIM):
             Q[i, k] = xs[i, k]
             Q[i, _QV + k] = vs[i, k]

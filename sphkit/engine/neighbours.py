@@ -93,7 +93,7 @@ from .._threads import run, threads
 
 
 __all__ = ["NeighbourLists", "build_lists", "morton_order", "max_displacement", "splice_rows",
-           "pick_rows"]
+           "pick_rows", "wrap", "partners"]
 
 
 def _morton_keys(x, lo, scale, bits):
@@ -420,7 +420,10 @@ def _rows_pass3(X, Y, Z, R, lo, hi, nl2, leaf_size, rmax, per, L, rows, offsets,
     in increasing j (the candidates come in leaf order; sorted where a leaf
     has several images). A group with fewer than :data:`FEW_ROWS` rows
     searches each on its own (:func:`_row_alone`): there the walk and the
-    copy would cost more than they save. On states of a Sedov blast at
+    copy would cost more than they save. The rows of one leaf test only the
+    copies within reach of that leaf's box and largest radius (one pass over
+    the group's per leaf: a group's candidates span ~250 leaves, a leaf's
+    ~60). On states of a Sedov blast at
     48^3 (2440 to 19592 of 110592 rows), 1.2-1.9x faster than the general
     loop's :func:`_rows_pass` (benchmarks/bench_rows_search.py)."""
     n = X.shape[0]
@@ -438,6 +441,9 @@ def _rows_pass3(X, Y, Z, R, lo, hi, nl2, leaf_size, rmax, per, L, rows, offsets,
     um = np.uint64(0)
     multi = False
     few = np.uint64(0)
+    SL = np.empty(64, dtype=np.int64)
+    nsl = 0
+    leaf_done = -1
     for r in range(r0, r1):
         i = rows[r]
         group = (nl2 + i // leaf_size) >> gl
@@ -516,13 +522,31 @@ def _rows_pass3(X, Y, Z, R, lo, hi, nl2, leaf_size, rmax, per, L, rows, offsets,
                     q += b - a
             SQ[ns] = q
             um = np.uint64(m)
+            leaf_done = -1
+        leaf = nl2 + i // leaf_size
+        if leaf != leaf_done:
+            # the copies within reach of this row's leaf (its box, its largest
+            # radius): the rows of a leaf test only these, in the same order
+            leaf_done = leaf
+            if SL.shape[0] < ns:
+                SL = np.empty(ns, dtype=np.int64)
+            nsl = 0
+            for sg in range(ns):
+                g0 = max(S[sg, 0] - hi[leaf, 0], lo[leaf, 0] - S[sg, 1], 0.0)
+                g1 = max(S[sg, 2] - hi[leaf, 1], lo[leaf, 1] - S[sg, 3], 0.0)
+                g2 = max(S[sg, 4] - hi[leaf, 2], lo[leaf, 2] - S[sg, 5], 0.0)
+                reach = max(rmax[leaf], S[sg, 6])
+                if g0 * g0 + g1 * g1 + g2 * g2 < reach * reach:
+                    SL[nsl] = sg
+                    nsl += 1
         x0 = X[i]
         x1 = Y[i]
         x2 = Z[i]
         Ri = R[i]
         ii = np.int32(i)
         c = 0
-        for sg in range(ns):
+        for qq in range(nsl):
+            sg = SL[qq]
             # skip a copy whose box lies beyond reach of this particle
             g0 = max(S[sg, 0] - x0, x0 - S[sg, 1], 0.0)
             g1 = max(S[sg, 2] - x1, x1 - S[sg, 3], 0.0)
@@ -827,16 +851,44 @@ def _compact(cap_offsets, nbr_cap, offsets, nbr):
 
 def _max_displacement(x, x0, per, L):
     n, d = x.shape
-    best = np.zeros(n)
+    best = 0.0
     for i in range(n):
         s = 0.0
         for k in range(d):
             dx = x[i, k] - x0[i, k]
-            if per[k]:
+            # (the minimum image is dx itself within a quarter box: skipped)
+            if per[k] and abs(dx) >= 0.25 * L[k]:
                 dx -= L[k] * math.floor(dx / L[k] + 0.5)
             s += dx * dx
-        best[i] = s
-    return math.sqrt(best.max())
+        best = max(best, s)
+    return math.sqrt(best)
+
+
+def _wrap_inside(x, lo, L, per, out):
+    """``out = lo + (x - lo)`` on the periodic axes (``x`` on the others), the
+    arithmetic of :meth:`sphkit.pairs.Box.wrap` where every position lies
+    inside the box, in one pass over the rows; False (``out`` unfinished) at
+    the first that does not (or is NaN)."""
+    n, d = x.shape
+    for i in range(n):
+        for k in range(d):
+            if per[k]:
+                t = x[i, k] - lo[k]
+                if not (t >= 0.0 and t < L[k]):
+                    return False
+                out[i, k] = lo[k] + t
+            else:
+                out[i, k] = x[i, k]
+    return True
+
+
+def _mark_partners(offsets, nbr, rs, need):
+    """``need`` True at the rows ``rs`` and at every entry of their lists."""
+    for r in range(rs.shape[0]):
+        i = rs[r]
+        need[i] = True
+        for k in range(offsets[i], offsets[i + 1]):
+            need[nbr[k]] = True
 
 
 def _splice(off, nbr, take, sub_off, sub_nbr, new_off, out, i0, i1):
@@ -904,6 +956,8 @@ def _compiled():
         # search's transposition (over chunks of particles) are threaded; the
         # O(N) helpers run serially, which costs milliseconds at 10^6 particles
         _K = types.SimpleNamespace(keys=ser(_morton_keys), boxes=ser(_leaf_boxes),
+                                   mark=ser(_mark_partners),
+                                   wrap=ser(_wrap_inside),
                                    leaf_pass=thr(_leaf_pass),
                                    leaf_pass3=thr(_leaf_pass_open3), disp=ser(_max_displacement),
                                    rows_pass=thr(_rows_pass),
@@ -938,6 +992,28 @@ def max_displacement(x, x0, per, L) -> float:
     if x.shape[0] == 0:
         return 0.0
     return float(_compiled().disp(x, x0, per, L))
+
+
+def wrap(box, x) -> np.ndarray:
+    """:meth:`sphkit.pairs.Box.wrap` (the same arithmetic, bit for bit), in one
+    compiled pass where every position lies inside the box (the usual case),
+    where numpy's column by column costs ~1 ms at 10^5 particles."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 2 and x.shape[0]:
+        out = np.empty_like(x, order="C")
+        per = np.array(box.periodic, dtype=np.bool_)
+        if _compiled().wrap(np.ascontiguousarray(x), np.array(box.lo, dtype=float),
+                            np.array(box.length, dtype=float), per, out):
+            return out
+    return box.wrap(x)
+
+
+def partners(lists, rs) -> np.ndarray:
+    """The rows ``rs`` (sorted positions) and every particle in their lists,
+    as increasing sorted positions."""
+    need = np.zeros(lists.offsets.size - 1, dtype=np.bool_)
+    _compiled().mark(lists.offsets, lists.nbr, np.ascontiguousarray(rs, dtype=np.int64), need)
+    return np.flatnonzero(need)
 
 
 def splice_rows(lists, sub, take):

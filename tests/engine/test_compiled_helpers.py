@@ -1,0 +1,115 @@
+"""The compiled engine's per-step helpers are the numpy expressions they replace,
+to the bit: the periodic wrap, the largest displacement, the individual time
+steps' drift and density prediction, and the partners whose table rows a pass
+over some rows reads."""
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from sphkit import Box  # noqa: E402
+from sphkit import bins  # noqa: E402
+from sphkit.engine import neighbours as nb  # noqa: E402
+
+SEED = 41
+
+
+def bits(a):
+    return np.ascontiguousarray(a).view(np.uint64)
+
+
+@pytest.mark.parametrize("periodic", [(True, True, True), (True, False, True), (False, True)])
+def test_wrap_is_box_wrap_to_the_bit(periodic):
+    print(f"seed = {SEED}")
+    rng = np.random.default_rng(SEED)
+    d = len(periodic)
+    box = Box(lo=[-0.5, 0.1, -0.3][:d], hi=[0.5, 2.0, 0.4][:d], periodic=periodic)
+    lo, L = np.array(box.lo), box.length
+    inside = lo + L * rng.random((5000, d))
+    outside = lo + L * rng.uniform(-1.5, 2.5, (5000, d))      # the mod path
+    edge = np.tile(lo, (4, 1))
+    edge[1] += L * (1 - 1e-16)
+    edge[2] -= 1e-300
+    for x in (inside, outside, edge, inside[:0]):
+        got, want = nb.wrap(box, x), box.wrap(x)
+        assert got.shape == want.shape and np.array_equal(bits(got), bits(want))
+    nan = inside.copy()
+    nan[7, 0] = np.nan
+    assert np.isnan(nb.wrap(box, nan)[7, 0])                   # as Box.wrap: no raise here
+
+
+def test_max_displacement_is_the_minimum_image_formula():
+    rng = np.random.default_rng(SEED)
+    per, L = np.array([True, True, False]), np.array([1.0, 2.0, 1.0])
+    x0 = rng.random((3000, 3)) * L
+    # displacements across the quarter and the half box (the skipped image is 0 there)
+    dx = rng.uniform(-0.7, 0.7, (3000, 3)) * L
+    dx[:10, 0] = [0.25, -0.25, 0.2499999999999999, 0.5, -0.5, 0.75, 1e-17, -0.0, 0.0, 0.26]
+    x = x0 + dx
+    want = 0.0
+    for i in range(x.shape[0]):
+        s = 0.0
+        for k in range(3):
+            t = x[i, k] - x0[i, k]
+            if per[k]:
+                t -= L[k] * math.floor(t / L[k] + 0.5)
+            s += t * t
+        want = max(want, s)
+    assert nb.max_displacement(x, x0, per, L) == math.sqrt(want)
+
+
+class _Sim:
+    """What the helpers read of a simulation: whether it runs compiled."""
+
+    def __init__(self, compiled):
+        self._engine = object() if compiled else None
+
+
+@pytest.mark.parametrize("nw", [0, 2])
+def test_bins_drift_compiled_is_numpy_to_the_bit(nw):
+    rng = np.random.default_rng(SEED + nw)
+    n, d = 4000, 3
+    x, vh, a = rng.normal(size=(n, d)), rng.normal(size=(n, d)), rng.normal(size=(n, d))
+    uh, du = rng.random(n), rng.normal(size=n)
+    wh, dw = rng.normal(size=(n, nw)), rng.normal(size=(n, nw))
+    ti_beg = rng.integers(0, 1 << 20, n)
+    ti_end = ti_beg + (1 << rng.integers(0, 12, n))
+    ti, step, scale = int(ti_end.max()), 3.7e-4, 1.0 / (1 << 40)
+    ref = bins._drift(_Sim(False), x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale)
+    got = bins._drift(_Sim(True), x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale)
+    for g, r in zip(got, ref):
+        assert g.shape == r.shape and np.array_equal(bits(g), bits(r))
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("adaptive", [True, False])
+def test_bins_prediction_compiled_is_numpy_to_the_bit(dim, adaptive):
+    rng = np.random.default_rng(SEED + dim)
+    n = 5000
+    rho, h = rng.random(n) + 0.1, rng.random(n) * 0.1 + 0.01
+    rate = np.where(rng.random(n) < 0.5, 0.0, rng.normal(size=n) * 40)   # some clipped
+    ti_ev = rng.integers(0, 1 << 30, n)
+    ti, scale = 1 << 30, 1e-9
+    ref = bins._predicted(_Sim(False), rho, h, rate, ti_ev, ti, scale, adaptive, dim)
+    got = bins._predicted(_Sim(True), rho, h, rate, ti_ev, ti, scale, adaptive, dim)
+    for g, r in zip(got, ref):
+        assert np.array_equal(bits(g), bits(r))
+    assert (got[1] is h) == (not adaptive)
+    assert np.any(got[0] == 2.0 * rho) and np.any(got[0] == 0.5 * rho)   # the clip reached
+
+
+def test_partners_are_the_rows_and_their_lists():
+    rng = np.random.default_rng(SEED)
+    x = rng.random((2000, 3))
+    xs = np.ascontiguousarray(x[nb.morton_order(x)])
+    R = 0.06 * (1 + rng.random(2000))
+    lists = nb.build_lists(xs, R, np.ones(3, dtype=np.bool_), np.ones(3))
+    rs = np.sort(rng.choice(2000, 150, replace=False))
+    want = set(rs.tolist())
+    for i in rs:
+        want |= set(lists.nbr[lists.offsets[i]:lists.offsets[i + 1]].tolist())
+    got = nb.partners(lists, rs)
+    assert np.array_equal(got, np.array(sorted(want)))
+    assert 150 < got.size < 2000
