@@ -47,8 +47,13 @@ Rows (``--only`` picks some):
 The wall times are each code's own: SWIFT's sum of its ``timesteps.txt``
 wall-clock column (the start included, reading the ICs and writing
 snapshots not), sphkit's ``RunReport.wall_time`` (``Simulation.run``: steps
-and output times, set-up excluded). Ratios are SWIFT's over sphkit's: above
-1, sphkit is faster.
+and output times, set-up excluded). sphkit's ``sphkit run`` writes its
+snapshots and checkpoints on a thread of its own while it steps (on 2
+cores, competing with the loops), so the sedov and collision rows also run
+the scene with no files (the sub-row "sphkit, no files": the same run,
+checks and report, no snapshot writer, recorder or checkpoint), which
+leaves out what SWIFT's column leaves out. Ratios are SWIFT's over
+sphkit's: above 1, sphkit is faster.
 """
 from __future__ import annotations
 
@@ -173,7 +178,20 @@ OUTCOME = ("remnant_M_earth", "disk_M_moon", "disk_L_EM", "disk_iron_fraction",
            "ejecta_M_earth", "spin_period_h")
 
 
-def bench_scene(swift, name, sets, threads, work, gravity) -> dict:
+def bare_run(name, sets) -> dict:
+    """sphkit's run of the scene with no files: ``Simulation.run`` to its end
+    over its own output times, with its checks and its report, and no
+    snapshot writer, recorder or checkpoint -- SWIFT's wall time leaves out
+    its own snapshot writing in the same way."""
+    from sphkit.scenarios import get_scenario
+
+    sc = get_scenario(name)
+    params = sc.resolve(sets)
+    sim = sc.build(params)
+    return _final(sim.run(sc.t_end(params), sc.output_times(params)))
+
+
+def bench_scene(swift, name, sets, threads, work, gravity, bare=False) -> dict:
     from sphkit.engine import set_threads
     from sphkit.export import export_swift, import_swift_report
     from sphkit.runner import run_scenario
@@ -194,12 +212,19 @@ def bench_scene(swift, name, sets, threads, work, gravity) -> dict:
     sw["results"], sk["results"] = dict(rep.results or {}), dict(report.results or {})
     row = {"row": name, "sets": sets, "N": info["n"], "threads": threads, "swift": sw,
            "sphkit": sk, "ratio": sw["wall_s"] / sk["wall_s"], "load": lo}
+    if bare:
+        row["sphkit_no_files"] = nf = bare_run(name, sets)
+        row["ratio_no_files"] = sw["wall_s"] / nf["wall_s"]
     fmt = (lambda v: "-" if v is None or v != v else f"{v:.3g}")
     print(f"| {name} {' '.join(f'{k}={v}' for k, v in sets.items())} | {info['n']} | "
           f"{threads} | {sw['wall_s']:.1f} s, {sw['steps']} steps, L1(rho) {fmt(sw['l1_rho'])}, "
           f"energy {fmt(sw['energy_drift'])} | {sk['wall_s']:.1f} s, {sk['steps']} steps, "
           f"L1(rho) {fmt(sk['l1_rho'])}, energy {fmt(sk['energy_drift'])} | "
           f"{row['ratio']:.2f} | {lo:.2f} |", flush=True)
+    if bare:
+        print(f"|   sphkit, no files | | | | {nf['wall_s']:.1f} s, {nf['steps']} steps, "
+              f"L1(rho) {fmt(nf['l1_rho'])}, energy {fmt(nf['energy_drift'])} | "
+              f"{row['ratio_no_files']:.2f} | {load():.2f} |", flush=True)
     for k in (k for k in OUTCOME if k in sw["results"] or k in sk["results"]):
         print(f"|   {k} | | | {fmt(sw['results'].get(k))} | {fmt(sk['results'].get(k))} "
               "| | |", flush=True)
@@ -249,7 +274,7 @@ def main(argv=None) -> int:
             rows += bench_sphere(swift, args, work)
         if "sedov" in args.only:
             rows.append(bench_scene(swift, "sedov", {"dim": 3, "n": args.sedov_n}, cores,
-                                    work, gravity=False))
+                                    work, gravity=False, bare=True))
         if "collision" in args.only:
             coll = find_swift(args.swift_collision, "SWIFT_COLLISION")
             if coll is None:
@@ -258,7 +283,7 @@ def main(argv=None) -> int:
             else:
                 sets = dict(s.split("=", 1) for s in args.collision_set)
                 rows.append(bench_scene(coll, "planet-collision", sets, cores, work,
-                                        gravity=True))
+                                        gravity=True, bare=True))
         if "impact" in args.only:
             plan = find_swift(args.swift_planetary, "SWIFT_PLANETARY")
             if plan is None:

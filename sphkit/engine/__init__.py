@@ -155,8 +155,9 @@ class CompiledEngine:
         self.serial_below = int(serial_below)
         self._since_sort = 0
         self._s = {}
-        self._grow = None
-        self._grow_sorted = None    # (order, the clipped growth in that order) for _radii
+        #: each h's growth in the last solve, clipped to [1, 1.5] (NaN: 1), in the
+        #: order of that pass: ``(order, growth)`` (see :meth:`_radii`)
+        self._grow_sorted = None
         #: density passes and resets so far: each replaces the state that
         #: :meth:`near_potential` reads
         self.evaluations = 0
@@ -204,8 +205,9 @@ class CompiledEngine:
         self.lists = None
         self._since_sort = 0
         self._s = {}
-        self._grow = None
-        self._grow_sorted = None    # (order, the clipped growth in that order) for _radii
+        #: each h's growth in the last solve, clipped to [1, 1.5] (NaN: 1), in the
+        #: order of that pass: ``(order, growth)`` (see :meth:`_radii`)
+        self._grow_sorted = None
         self._clear_rows()
         self.evaluations += 1
 
@@ -426,11 +428,12 @@ class CompiledEngine:
         as fast again still fits the lists. (Any radii give the same sums:
         only the pairs within the kernel's reach are summed, in list order.)"""
         R = float(self.kernel.support) * (1.0 + self.skin) * hs
-        g = self._grow
-        if self._grow_sorted is not None and self._grow_sorted[0] is self.order:
-            R *= self._grow_sorted[1]      # (the same numbers, kept in this order)
-        elif g is not None and g.size == hs.size:
-            R *= np.fmin(np.fmax(g[self.order], 1.0), 1.5)
+        gs = self._grow_sorted
+        if gs is not None and gs[1].size == hs.size:
+            order, g = gs
+            if order is not self.order:
+                g = scatter(g, order)[self.order]   # by particle, then in this order
+            R *= g
         return R
 
     def _prepare(self, x, h, rows=None):
@@ -482,6 +485,15 @@ class CompiledEngine:
     def _unsort(self, a):
         """A per-particle array from Morton order back to the caller's order."""
         return scatter(a, self.order)
+
+    def _unsort_rows(self, a, base, rs):
+        """:meth:`_unsort` of ``a`` where only the rows ``rs`` (sorted positions)
+        differ from ``base`` (the caller's order; None: zeros): a copy of
+        ``base`` with those rows put in (the same array, bit for bit)."""
+        out = np.zeros(a.shape, dtype=a.dtype) if base is None else \
+            np.array(base, dtype=a.dtype, copy=True)
+        out[self.order[rs]] = a[rs]
+        return out
 
     # ---------------------------------------------------------------- passes
     def _nthreads(self):
@@ -552,6 +564,7 @@ class CompiledEngine:
             # the solve starts from h within [h_min, h_max]: the lists must hold
             # that h (a first iterate that converges is never checked against them)
             h = np.clip(h, s.h_min, s.h_max)
+        rho_arg = rho
         t0, build0 = time.perf_counter(), self.timings["build"]
         xs, hs, disp = self._prepare(x, h, rows)
         t_in = self.timed("sort", t0 + (self.timings["build"] - build0))
@@ -634,7 +647,6 @@ class CompiledEngine:
             # each h's growth in this solve (by particle): the next build's room
             with np.errstate(invalid="ignore"):
                 growth = h_out / h_start
-            self._grow = self._unsort(growth)
             self._grow_sorted = (self.order, np.fmin(np.fmax(growth, 1.0), 1.5))
             if widened and not self._mixed:
                 # radii widened along the way (from a poor guess of h): fit the
@@ -668,12 +680,24 @@ class CompiledEngine:
         self.evaluations += 1
         # the pass's time less the searches and sorts within it (timed apart)
         self.timed("density", t_in + (self.timings["build"] - build0))
-        un = self._unsort
         failed = np.sort(self.order[failed_s]) if failed_s.size else failed_s
-        out = DensityResult(un(rho), un(hs), None if omega is None else un(omega), None,
-                            failed)
-        self._prev = {"rho": out.rho, "omega": out.omega,
-                      "zeta": None if zeta_s is None else un(zeta_s)}
+        if part:
+            # the others keep what they were given (rho, h) or had (omega, zeta):
+            # those arrays with the rows' new values put in (O(rows), where a
+            # scatter of every particle costs ~0.4 ms at 10^5)
+            prev = self._prev
+            un = functools.partial(self._unsort_rows, rs=rs)
+            base_rho = prev["rho"] if rho_arg is None else rho_arg
+            out = DensityResult(un(rho, base_rho), un(hs, h),
+                                None if omega is None else un(omega, prev["omega"]), None,
+                                failed)
+            zeta_o = None if zeta_s is None else un(zeta_s, prev["zeta"])
+        else:
+            un = self._unsort
+            out = DensityResult(un(rho), un(hs), None if omega is None else un(omega), None,
+                                failed)
+            zeta_o = None if zeta_s is None else un(zeta_s)
+        self._prev = {"rho": out.rho, "omega": out.omega, "zeta": zeta_o}
         self._prev_order = self.order
         self._prev_sorted = {"rho": rho, "omega": omega, "zeta": zeta_s}
         return out
@@ -810,7 +834,11 @@ class CompiledEngine:
         run(mod.forces, rs.size, Q, float(G) if G is not None else 0.0, self.adaptive,
             zeta.shape[0] == n, L.offsets, L.nbr, self.per, self.L, a, du, vsig, nn,
             None if G_near is None else float(G_near), rs, nthreads=nt, cost=cost)
-        un = self._unsort
+        if rows is None:
+            un = self._unsort
+        else:
+            # (the other rows are zeros, as the pass left them)
+            un = functools.partial(self._unsort_rows, base=None, rs=rs)
         out = un(a), un(du), un(vsig), int(nn.sum()) // 2
         self.timed("forces", t0)
         return out
