@@ -422,8 +422,9 @@ def _rows_pass3(X, Y, Z, R, lo, hi, nl2, leaf_size, rmax, per, L, rows, offsets,
     searches each on its own (:func:`_row_alone`): there the walk and the
     copy would cost more than they save. The rows of one leaf test only the
     copies within reach of that leaf's box and largest radius (one pass over
-    the group's per leaf: a group's candidates span ~250 leaves, a leaf's
-    ~60). On states of a Sedov blast at
+    the group's per leaf: on the Sedov states below a group's candidates
+    span 230-300 leaves, and a row tests the particles of ~35). On states
+    of a Sedov blast at
     48^3 (2440 to 19592 of 110592 rows), 1.2-1.9x faster than the general
     loop's :func:`_rows_pass` (benchmarks/bench_rows_search.py)."""
     n = X.shape[0]
