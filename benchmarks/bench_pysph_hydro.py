@@ -436,26 +436,26 @@ def bench_test(a, test: str, work: Path) -> list[dict]:
     print(f"| code | scheme | N | steps | run s | wall s | cpu s | {c1} | {c2} | load |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|", flush=True)
     rows = []
-    for scheme in (PYSPH_SCHEMES[test] if a.pysph_schemes is None else a.pysph_schemes):
-        params = get_scenario(scene).resolve({**s["sets"], "scheme": "monaghan"})
-        r = run_pysph(a, test, scheme, s["pysph"], s["dim"], work)
+
+    def record(code, scheme, params, r):
+        """Measure a finished run with the scene's own check (or say why it
+        failed), then keep and print its row."""
         if not r.get("failed"):
             r.update(s["measure"](params, r.pop("times"), r.pop("frames")))
         else:
-            sys.stderr.write(f"PySPH {test} {scheme} failed ({r['failed']}):\n{r['tail']}\n")
+            sys.stderr.write(f"{code} {test} {scheme} failed ({r['failed']}):\n{r['tail']}\n")
         rows.append({"test": test, **r})
         print_row(test, r)
+
+    for scheme in (PYSPH_SCHEMES[test] if a.pysph_schemes is None else a.pysph_schemes):
+        params = get_scenario(scene).resolve({**s["sets"], "scheme": "monaghan"})
+        record("PySPH", scheme, params, run_pysph(a, test, scheme, s["pysph"], s["dim"], work))
     for scheme in a.schemes:
         sets = {**s["sets"], "scheme": scheme}
         params = get_scenario(scene).resolve(sets)
         r = run_sphkit(a, scene, sets, s["warm"], s["dim"], work)
         r["kernel"] = params["kernel"]
-        if not r.get("failed"):
-            r.update(s["measure"](params, r.pop("times"), r.pop("frames")))
-        else:
-            sys.stderr.write(f"sphkit {test} {scheme} failed ({r['failed']}):\n{r['tail']}\n")
-        rows.append({"test": test, **r})
-        print_row(test, r)
+        record("sphkit", scheme, params, r)
     return rows
 
 
