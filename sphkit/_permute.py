@@ -22,14 +22,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._threads import run, threads_for
+
 __all__ = ["inverse", "gather", "scatter"]
 
 _KERNEL = None
 
 
-def _place(a, to, out):
-    """``out[to[i]] = a[i]`` for every row i of ``a``."""
-    for i in range(to.shape[0]):
+def _place(a, to, out, i0, i1):
+    """``out[to[i]] = a[i]`` for the rows ``i0:i1`` of ``a``."""
+    for i in range(i0, i1):
         j = to[i]
         for c in range(a.shape[1]):
             out[j, c] = a[i, c]
@@ -58,7 +60,9 @@ def _rows(a, to, dtype):
         return None, a
     a = np.ascontiguousarray(a)
     out = np.empty_like(a)
-    _kernel()(a, to, out)
+    n = to.shape[0]
+    # (each row written once, wherever it goes: the same for any threads)
+    run(_kernel(), n, a, to, out, nthreads=threads_for(n))
     return out, a
 
 

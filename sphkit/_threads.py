@@ -88,6 +88,19 @@ def set_threads(n: int | None) -> None:
     _wanted = None if n is None else int(n)
 
 
+#: the O(N) passes over particles (drift, wrap, reordering) run on one thread
+#: below this many particles: at 1200 such a pass is a few microseconds, less
+#: than handing chunks to the pool costs
+ROWS_SERIAL_BELOW = 20_000
+
+
+def threads_for(n: int) -> int:
+    """Threads for an O(n) pass over particles: one below :data:`ROWS_SERIAL_BELOW`,
+    else :func:`threads`. The results are the same either way (each particle's
+    values are computed alone)."""
+    return 1 if n < ROWS_SERIAL_BELOW else threads()
+
+
 def threads() -> int:
     """Threads the compiled loops will use."""
     n = _wanted if _wanted is not None else _env_threads()

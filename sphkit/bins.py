@@ -41,6 +41,7 @@ from typing import ClassVar
 import attrs
 import numpy as np
 
+from . import _threads
 from .errors import NumericalError, TimestepCollapse, format_indices
 from .integrators import Integrator, Leapfrog, _dt_check, _remaining
 from .timestep import StepInfo
@@ -91,14 +92,15 @@ def _predict(rho, h, rate, dt, adaptive, dim):
     return rp, hp
 
 
-def _drift_loop(x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale, xo, vp, up, wp):
+def _drift_loop(x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale, xo, vp, up, wp,
+                i0, i1):
     """The drift and the prediction of :meth:`BinnedLeapfrog.advance` in one pass
     (the numpy expressions' arithmetic, element by element): ``xo = x + step
     vh`` and ``vp, up, wp = vh, uh, wh + lag (a, du, dw)``, ``lag`` each
-    particle's time from its step's middle to ``ti``."""
-    n, d = x.shape
+    particle's time from its step's middle to ``ti``; particles ``i0:i1``."""
+    d = x.shape[1]
     nw = wh.shape[1]
-    for i in range(n):
+    for i in range(i0, i1):
         lag = (float(ti - ti_beg[i]) - 0.5 * float(ti_end[i] - ti_beg[i])) * scale
         for k in range(d):
             xo[i, k] = x[i, k] + step * vh[i, k]
@@ -108,9 +110,10 @@ def _drift_loop(x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale, xo, v
             wp[i, k] = wh[i, k] + lag * dw[i, k]
 
 
-def _predict_loop(rho, h, rate, ti_ev, ti, scale, adaptive, dim, rp, hp):
-    """:func:`_predict` in one pass (its arithmetic, element by element)."""
-    for i in range(rho.shape[0]):
+def _predict_loop(rho, h, rate, ti_ev, ti, scale, adaptive, dim, rp, hp, i0, i1):
+    """:func:`_predict` in one pass (its arithmetic, element by element) over
+    particles ``i0:i1``."""
+    for i in range(i0, i1):
         r = rho[i]
         rp[i] = r
         hp[i] = h[i]
@@ -148,7 +151,9 @@ def _drift(sim, x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale):
         lag = ((ti - ti_beg) - 0.5 * (ti_end - ti_beg)) * scale
         return (x + step * vh, vh + lag[:, None] * a, uh + lag * du, wh + lag[:, None] * dw)
     out = (np.empty_like(x), np.empty_like(vh), np.empty_like(uh), np.empty_like(wh))
-    _loops()[0](x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale, *out)
+    n = x.shape[0]
+    _threads.run(_loops()[0], n, x, vh, uh, wh, a, du, dw, ti_beg, ti_end, ti, step, scale,
+                 *out, nthreads=_threads.threads_for(n))
     return out
 
 
@@ -157,7 +162,9 @@ def _predicted(sim, rho, h, rate, ti_ev, ti, scale, adaptive, dim):
     if sim._engine is None or dim not in (1, 2, 3):
         return _predict(rho, h, rate, (ti - ti_ev) * scale, adaptive, dim)
     rp, hp = np.empty_like(rho), np.empty_like(h)
-    _loops()[1](rho, h, rate, ti_ev, ti, scale, adaptive, dim, rp, hp)
+    n = rho.shape[0]
+    _threads.run(_loops()[1], n, rho, h, rate, ti_ev, ti, scale, adaptive, dim, rp, hp,
+                 nthreads=_threads.threads_for(n))
     return rp, (hp if adaptive else h)
 
 

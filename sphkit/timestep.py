@@ -66,6 +66,19 @@ class CFL(Constraint):
             return self.C * state.h / state.vsig
 
 
+def _norm2(a):
+    """``|a_i|^2`` of each row of an (N, dim) array, the components added in
+    a fixed order: in 3D (x^2 + z^2) + y^2, the order in which the
+    ``np.einsum("ij,ij->i", a, a)`` this replaced added them (numpy 2.x),
+    so that the runs measured with it stay the same to the bit, while the
+    order no longer depends on numpy's version; :func:`_fused_loop` adds
+    them in the same order."""
+    q = a * a
+    if q.shape[1] == 3:
+        return (q[:, 0] + q[:, 2]) + q[:, 1]
+    return q.sum(axis=1) if q.shape[1] != 2 else q[:, 0] + q[:, 1]
+
+
 @attrs.define(frozen=True)
 class ForceCriterion(Constraint):
     r"""Force criterion :math:`dt_i = C \sqrt{h_i/|a_i|}` (Monaghan 1992)."""
@@ -74,7 +87,7 @@ class ForceCriterion(Constraint):
     C: float = attrs.field(default=0.25, validator=_courant)
 
     def per_particle(self, state):
-        amag = np.sqrt(np.einsum("ij,ij->i", state.a, state.a))
+        amag = np.sqrt(_norm2(np.asarray(state.a)))
         # h > 0 and a finite: a = 0 gives inf, unconstrained
         with np.errstate(divide="ignore", invalid="ignore"):
             return self.C * np.sqrt(state.h / amag)
@@ -263,6 +276,9 @@ class TimestepPolicy:
         ``movable`` get ``dt_max``. For individual time steps
         (:mod:`sphkit.bins`); :meth:`propose` is its minimum. A NaN raises as
         in :meth:`propose`."""
+        fused = _fused_per_particle(self, state, movable)
+        if fused is not None:
+            return fused
         n = state.h.shape[0]
         dt = np.full(n, float(self.dt_max))
         which = np.full(n, -1, dtype=np.int64)
@@ -281,4 +297,105 @@ class TimestepPolicy:
             np.copyto(dt, dts, where=less)
             which[less] = k
         return dt, which
+
+
+#: the constraints :func:`_fused_per_particle` evaluates in one loop (their code there)
+_FUSED = {CFL: 0, ForceCriterion: 1, EnergyCriterion: 2}
+_FUSED_KERNEL = None
+
+
+def _fused_loop(kinds, Cs, h, vsig, a, u, dudt, movable, dt_max, dt, which):
+    """:meth:`TimestepPolicy.per_particle` of the built-in constraints without
+    its temporary arrays: each constraint's expression in numpy's order of
+    operations (the same numbers to the bit), the minimum taken the same
+    way, in one loop per constraint that the compiler vectorises (the
+    square roots and divisions are most of the cost; 2.4 -> ~0.6 ms at
+    110 592 particles). Returns whether any value was NaN (the caller then
+    takes the numpy path, which raises with the particles named)."""
+    nan = False
+    n = h.shape[0]
+    dim = a.shape[1]
+    for i in range(n):
+        dt[i] = dt_max
+        which[i] = -1
+    s = np.empty(n if 1 in kinds else 0)
+    for i in range(s.shape[0]):
+        # the order of _norm2
+        if dim == 3:
+            s[i] = (a[i, 0] * a[i, 0] + a[i, 2] * a[i, 2]) + a[i, 1] * a[i, 1]
+        elif dim == 2:
+            s[i] = a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1]
+        else:
+            s[i] = a[i, 0] * a[i, 0]
+    for k in range(kinds.shape[0]):
+        kind = kinds[k]
+        C = Cs[k]
+        if kind == 0:
+            for i in range(n):
+                d = C * h[i] / vsig[i]
+                nan |= d != d
+                less = d < dt[i]
+                dt[i] = d if less else dt[i]
+                which[i] = k if less else which[i]
+        elif kind == 1:
+            for i in range(n):
+                d = C * np.sqrt(h[i] / np.sqrt(s[i]))
+                nan |= d != d
+                less = d < dt[i]
+                dt[i] = d if less else dt[i]
+                which[i] = k if less else which[i]
+        else:
+            for i in range(n):
+                du = dudt[i]
+                d = C * u[i] / -du if du < 0 else np.inf
+                nan |= d != d
+                less = d < dt[i]
+                dt[i] = d if less else dt[i]
+                which[i] = k if less else which[i]
+    if movable.shape[0]:
+        # (after the loops, which then vectorise: a particle not movable keeps
+        # dt_max, as where(movable, dts, inf) leaves it; a NaN there sends the
+        # call to the numpy path, which gives the same)
+        for i in range(n):
+            if not movable[i]:
+                dt[i] = dt_max
+                which[i] = -1
+    return nan
+
+
+def _fused_per_particle(policy, state, movable):
+    """``(dt, which)`` of :meth:`TimestepPolicy.per_particle` in one compiled
+    pass where every constraint is a built-in one of :data:`_FUSED` and numba
+    is already loaded (a compiled run's individual time steps: ~25 passes
+    over N arrays in numpy); None elsewhere, or where a value is NaN."""
+    import sys
+
+    global _FUSED_KERNEL
+    kinds = [_FUSED.get(type(c)) for c in policy.constraints]
+    if None in kinds or "numba" not in sys.modules:
+        return None
+    h = np.asarray(state.h, dtype=float)
+    n = h.shape[0]
+    need_v = 0 in kinds
+    need_a = 1 in kinds
+    need_u = 2 in kinds
+    vsig = np.ascontiguousarray(state.vsig, dtype=float) if need_v else h
+    a = np.ascontiguousarray(state.a, dtype=float) if need_a else np.zeros((n, 1))
+    u = np.ascontiguousarray(state.u, dtype=float) if need_u else h
+    dudt = np.ascontiguousarray(state.dudt, dtype=float) if need_u else h
+    if a.ndim != 2 or a.shape[0] != n or vsig.shape != (n,) or u.shape != (n,) \
+            or dudt.shape != (n,):
+        return None
+    if _FUSED_KERNEL is None:
+        import numba
+
+        _FUSED_KERNEL = numba.njit(cache=True, error_model="numpy")(_fused_loop)
+    mov = np.zeros(0, dtype=np.bool_) if movable is None else np.asarray(movable, dtype=np.bool_)
+    dt = np.empty(n)
+    which = np.empty(n, dtype=np.int64)
+    Cs = np.array([float(c.C) for c in policy.constraints])
+    if _FUSED_KERNEL(np.array(kinds, dtype=np.int64), Cs, np.ascontiguousarray(h), vsig, a,
+                     u, dudt, mov, float(policy.dt_max), dt, which):
+        return None
+    return dt, which
 

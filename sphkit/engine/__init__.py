@@ -385,7 +385,11 @@ class CompiledEngine:
             return None
         R[J] = np.maximum(R[J], R_new[J])
         if J.size:
-            first = np.union1d(first, J)
+            # (a mark per particle: np.union1d's sort cost ~1 ms a sub-step)
+            mark = np.zeros(n, dtype=np.bool_)
+            mark[first] = True
+            mark[J] = True
+            first = np.flatnonzero(mark)
         if first.size:
             # (the rows not read this pass are dropped from the lists held)
             self._build_rows(xs, R, hs, first, keep=self._pass)
@@ -395,9 +399,11 @@ class CompiledEngine:
             L = self.lists
             cnt = L.offsets[J + 1] - L.offsets[J]
             start = np.repeat(L.offsets[J] - np.concatenate(([0], np.cumsum(cnt)[:-1])), cnt)
-            near = np.unique(L.nbr[start + np.arange(int(cnt.sum()))].astype(np.int64))
-            near = near[~np.isin(near, first, assume_unique=True)]
-            read = np.isin(near, rs, assume_unique=True)
+            mark = np.zeros(n, dtype=np.bool_)
+            mark[L.nbr[start + np.arange(int(cnt.sum()))]] = True
+            mark[first] = False
+            near = np.flatnonzero(mark)
+            read = in_pass[near]
             if read.any():
                 self._build_rows(xs, R, hs, near[read])
             self._Crow[near[~read]] = -np.inf      # stale: searched when next read

@@ -89,7 +89,7 @@ import math
 
 import numpy as np
 
-from .._threads import run, threads
+from .._threads import run, threads, threads_for
 
 
 __all__ = ["NeighbourLists", "build_lists", "morton_order", "max_displacement", "splice_rows",
@@ -865,27 +865,28 @@ def _max_displacement(x, x0, per, L):
     return math.sqrt(best)
 
 
-def _wrap_inside(x, lo, L, per, out):
+def _wrap_inside(x, lo, L, per, out, bad, i0, i1):
     """``out = lo + (x - lo)`` on the periodic axes (``x`` on the others), the
     arithmetic of :meth:`sphkit.pairs.Box.wrap` where every position lies
-    inside the box, in one pass over the rows; False (``out`` unfinished) at
-    the first that does not (or is NaN)."""
-    n, d = x.shape
-    for i in range(n):
+    inside the box, in one pass over the rows ``i0:i1``; ``bad[0]`` set
+    (``out`` unfinished) at the first that does not (or is NaN)."""
+    d = x.shape[1]
+    for i in range(i0, i1):
         for k in range(d):
             if per[k]:
                 t = x[i, k] - lo[k]
                 if not (t >= 0.0 and t < L[k]):
-                    return False
+                    bad[0] = True
+                    return
                 out[i, k] = lo[k] + t
             else:
                 out[i, k] = x[i, k]
-    return True
 
 
-def _mark_partners(offsets, nbr, rs, need):
-    """``need`` True at the rows ``rs`` and at every entry of their lists."""
-    for r in range(rs.shape[0]):
+def _mark_partners(offsets, nbr, rs, need, r0, r1):
+    """``need`` True at the rows ``rs[r0:r1]`` and at every entry of their
+    lists (threads marking the same particle write the same value)."""
+    for r in range(r0, r1):
         i = rs[r]
         need[i] = True
         for k in range(offsets[i], offsets[i + 1]):
@@ -957,8 +958,8 @@ def _compiled():
         # search's transposition (over chunks of particles) are threaded; the
         # O(N) helpers run serially, which costs milliseconds at 10^6 particles
         _K = types.SimpleNamespace(keys=ser(_morton_keys), boxes=ser(_leaf_boxes),
-                                   mark=ser(_mark_partners),
-                                   wrap=ser(_wrap_inside),
+                                   mark=thr(_mark_partners),
+                                   wrap=thr(_wrap_inside),
                                    leaf_pass=thr(_leaf_pass),
                                    leaf_pass3=thr(_leaf_pass_open3), disp=ser(_max_displacement),
                                    rows_pass=thr(_rows_pass),
@@ -1003,8 +1004,11 @@ def wrap(box, x) -> np.ndarray:
     if x.ndim == 2 and x.shape[0]:
         out = np.empty_like(x, order="C")
         per = np.array(box.periodic, dtype=np.bool_)
-        if _compiled().wrap(np.ascontiguousarray(x), np.array(box.lo, dtype=float),
-                            np.array(box.length, dtype=float), per, out):
+        bad = np.zeros(1, dtype=np.bool_)
+        n = x.shape[0]
+        run(_compiled().wrap, n, np.ascontiguousarray(x), np.array(box.lo, dtype=float),
+            np.array(box.length, dtype=float), per, out, bad, nthreads=threads_for(n))
+        if not bad[0]:
             return out
     return box.wrap(x)
 
@@ -1013,7 +1017,10 @@ def partners(lists, rs) -> np.ndarray:
     """The rows ``rs`` (sorted positions) and every particle in their lists,
     as increasing sorted positions."""
     need = np.zeros(lists.offsets.size - 1, dtype=np.bool_)
-    _compiled().mark(lists.offsets, lists.nbr, np.ascontiguousarray(rs, dtype=np.int64), need)
+    rs = np.ascontiguousarray(rs, dtype=np.int64)
+    # (the work is the rows' entries, tens a row: threaded from ~600 rows)
+    run(_compiled().mark, rs.size, lists.offsets, lists.nbr, rs, need,
+        nthreads=threads_for(32 * rs.size))
     return np.flatnonzero(need)
 
 

@@ -113,3 +113,138 @@ def test_partners_are_the_rows_and_their_lists():
     got = nb.partners(lists, rs)
     assert np.array_equal(got, np.array(sorted(want)))
     assert 150 < got.size < 2000
+
+
+# --------------------------------------------------------------- threaded passes
+def _both_thread_counts(f):
+    """``f()`` on one thread and on two: the results of each."""
+    from sphkit import set_threads
+    from sphkit._threads import max_threads
+
+    if max_threads() < 2:
+        pytest.skip("one core: nothing to compare")
+    out = []
+    try:
+        for nt in (1, 2):
+            set_threads(nt)
+            out.append(f())
+    finally:
+        set_threads(None)
+    return out
+
+
+def test_passes_over_particles_are_threaded_only_above_the_threshold():
+    from sphkit import _threads
+
+    assert _threads.threads_for(_threads.ROWS_SERIAL_BELOW - 1) == 1
+    assert _threads.threads_for(_threads.ROWS_SERIAL_BELOW) == _threads.threads()
+
+
+def test_threaded_passes_are_the_serial_ones_to_the_bit():
+    """Above the threshold the wrap, the reorderings, the drift, the density
+    prediction and the partners' marks run on every thread: the same arrays
+    as on one (each particle's values computed alone)."""
+    from sphkit._permute import gather, inverse, scatter
+
+    print(f"seed = {SEED}")
+    rng = np.random.default_rng(SEED)
+    n = 30_000
+    box = Box(lo=[0.0, 0.0, 0.0], hi=[1.0, 1.0, 1.0], periodic=(True, True, True))
+    x = rng.random((n, 3))
+    out_of_box = x.copy()
+    out_of_box[n - 3, 1] = 1.5                       # the last chunk's: the numpy path
+    order = rng.permutation(n)
+    inv = inverse(order)
+    vh, a = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    uh, du = rng.random(n), rng.normal(size=n)
+    wh, dw = rng.normal(size=(n, 1)), rng.normal(size=(n, 1))
+    ti_beg = rng.integers(0, 1 << 20, n)
+    ti_end = ti_beg + (1 << rng.integers(0, 12, n))
+    rho, h = rng.random(n) + 0.1, rng.random(n) * 0.1 + 0.01
+    rate = np.where(rng.random(n) < 0.5, 0.0, rng.normal(size=n) * 40)
+    ti_ev = rng.integers(0, 1 << 30, n)
+    xs = np.ascontiguousarray(x[nb.morton_order(x)])
+    lists = nb.build_lists(xs, np.full(n, 0.04), np.ones(3, dtype=np.bool_), np.ones(3))
+    rs = np.sort(rng.choice(n, 5000, replace=False))
+
+    def everything():
+        return [nb.wrap(box, x), nb.wrap(box, out_of_box), gather(x, order, inv),
+                scatter(x, order),
+                *bins._drift(_Sim(True), x, vh, uh, wh, a, du, dw, ti_beg, ti_end,
+                             int(ti_end.max()), 3.7e-4, 1.0 / (1 << 40)),
+                *bins._predicted(_Sim(True), rho, h, rate, ti_ev, 1 << 30, 1e-9, True, 3),
+                nb.partners(lists, rs)]
+
+    one, two = _both_thread_counts(everything)
+    for k, (p, q) in enumerate(zip(one, two)):
+        assert p.shape == q.shape and np.array_equal(p.view(np.uint8), q.view(np.uint8)), k
+    assert np.array_equal(one[1], box.wrap(out_of_box))
+    assert np.array_equal(one[2], x[order]) and np.array_equal(one[3][order], x)
+
+
+# ------------------------------------------------------ the individual steps' dt
+def _dt_state(rng, n, dim):
+    import types
+
+    st = types.SimpleNamespace(h=rng.uniform(0.01, 1, n), vsig=rng.uniform(0, 3, n),
+                               a=rng.normal(size=(n, dim)) * 10.0 ** rng.uniform(-3, 3, (n, 1)),
+                               u=rng.uniform(0, 2, n), dudt=rng.normal(size=n))
+    st.vsig[::97] = 0.0           # unconstrained: inf
+    st.a[::89] = 0.0
+    st.dudt[::83] = 0.0
+    return st
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_per_particle_dt_in_one_pass_is_numpys_to_the_bit(dim, monkeypatch):
+    """The compiled pass of the built-in constraints gives what their numpy
+    expressions give, for every set of them, with dt_max and frozen particles."""
+    from sphkit import timestep as ts
+
+    print(f"seed = {SEED}")
+    rng = np.random.default_rng(SEED + dim)
+    n = 4000
+    st = _dt_state(rng, n, dim)
+    movable = rng.random(n) > 0.1
+    sets = ([ts.CFL(), ts.ForceCriterion()],
+            [ts.CFL(0.2), ts.ForceCriterion(0.1), ts.EnergyCriterion()],
+            [ts.EnergyCriterion(), ts.CFL()])
+    for cons in sets:
+        for dt_max in (np.inf, 0.05):
+            pol = ts.TimestepPolicy(constraints=cons, dt_max=dt_max)
+            for mov in (None, movable):
+                got = ts._fused_per_particle(pol, st, mov)
+                assert got is not None
+                with monkeypatch.context() as m:
+                    m.setattr(ts, "_fused_per_particle", lambda *a: None)
+                    want = pol.per_particle(st, mov)
+                assert np.array_equal(bits(got[0]), bits(want[0]))
+                assert np.array_equal(got[1], want[1])
+                # the cases reached: a particle bound by no constraint, and constraints
+                assert (got[1] == -1).any() and (got[1] >= 0).any()
+
+
+def test_per_particle_dt_nan_and_own_constraints_take_the_numpy_path():
+    from sphkit import timestep as ts
+    from sphkit.errors import NumericalError
+
+    rng = np.random.default_rng(SEED)
+    st = _dt_state(rng, 500, 3)
+    st.h[17] = np.nan
+    pol = ts.TimestepPolicy()
+    assert ts._fused_per_particle(pol, st, None) is None
+    with pytest.raises(NumericalError, match=r"constraint 'cfl' gave dt = nan at particle\(s\) "
+                                             r"\[17\]"):
+        pol.per_particle(st)
+
+    class Half(ts.CFL):
+        def per_particle(self, state):
+            return 0.5 * super().per_particle(state)
+
+    st.h[17] = 0.5
+    own = ts.TimestepPolicy(constraints=[Half(), ts.ForceCriterion()])
+    assert ts._fused_per_particle(own, st, None) is None      # not a built-in: numpy's
+    dt, which = own.per_particle(st)
+    with np.errstate(divide="ignore"):
+        cfl = 0.5 * 0.3 * st.h / st.vsig
+    assert np.array_equal(dt[which == 0], cfl[which == 0])
