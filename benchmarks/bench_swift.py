@@ -6,6 +6,7 @@ Usage::
         --swift-collision /work/swift/minimal-3d-g2/swift
     SWIFT=/path/to/swift python benchmarks/bench_swift.py --only sphere --n 100000
     python benchmarks/bench_swift.py --only sedov --sedov-n 32      # a quick look
+    python benchmarks/bench_swift.py --only sedov --repeat 5        # the medians of 5 runs
 
 SWIFT (https://swift.strw.leidenuniv.nl, built from its public source; see
 ``docs/swift.md``) is found from ``--swift PATH`` or ``$SWIFT``; without it
@@ -53,7 +54,8 @@ cores, competing with the loops), so the sedov and collision rows also run
 the scene with no files (the sub-row "sphkit, no files": the same run,
 checks and report, no snapshot writer, recorder or checkpoint), which
 leaves out what SWIFT's column leaves out. Ratios are SWIFT's over
-sphkit's: above 1, sphkit is faster.
+sphkit's: above 1, sphkit is faster. ``--repeat K`` runs each scene row K
+times in a row and adds a line with the medians and the ratios' range.
 """
 from __future__ import annotations
 
@@ -191,13 +193,13 @@ def bare_run(name, sets) -> dict:
     return _final(sim.run(sc.t_end(params), sc.output_times(params)))
 
 
-def bench_scene(swift, name, sets, threads, work, gravity, bare=False) -> dict:
+def bench_scene(swift, name, sets, threads, work, gravity, bare=False, run=0) -> dict:
     from sphkit.engine import set_threads
     from sphkit.export import export_swift, import_swift_report
     from sphkit.runner import run_scenario
 
     lo = load()
-    d = work / name
+    d = work / (name if not run else f"{name}-{run + 1}")
     info = export_swift(name, sets, out=d / "export")
     res = run_swift(swift, info["params_file"], threads, gravity=gravity)
     snaps = sorted(info["dir"].glob("snapshot_*.hdf5"))
@@ -231,6 +233,41 @@ def bench_scene(swift, name, sets, threads, work, gravity, bare=False) -> dict:
     return row
 
 
+def repeated(k, *args, **kw) -> list[dict]:
+    """:func:`bench_scene` ``k`` times in a row (each run SWIFT, then sphkit,
+    then sphkit without files), and with ``k > 1`` a line of the medians: on
+    a machine whose wall times vary by 20 % from run to run, one pair of
+    runs does not say which code is faster by less than that."""
+    rows = [bench_scene(*args, run=r, **kw) for r in range(k)]
+    if k > 1:
+        med = _medians(rows)
+        rows[-1]["medians"] = med
+        span = f"{med['ratio_min']:.2f}-{med['ratio_max']:.2f}"
+        print(f"|   median of {k} runs | | | {med['swift_s']:.1f} s | {med['sphkit_s']:.1f} s | "
+              f"{med['ratio']:.2f} ({span}) | |", flush=True)
+        if "ratio_no_files" in med:
+            span = f"{med['ratio_no_files_min']:.2f}-{med['ratio_no_files_max']:.2f}"
+            print(f"|   median of {k} runs, no files | | | | {med['sphkit_no_files_s']:.1f} s | "
+                  f"{med['ratio_no_files']:.2f} ({span}) | |", flush=True)
+    return rows
+
+
+def _medians(rows) -> dict:
+    """The medians (and the ranges of the ratios) of :func:`bench_scene`'s rows."""
+    med = {"runs": len(rows),
+           "swift_s": float(np.median([r["swift"]["wall_s"] for r in rows])),
+           "sphkit_s": float(np.median([r["sphkit"]["wall_s"] for r in rows]))}
+    for key in ("ratio", "ratio_no_files"):
+        vals = [r[key] for r in rows if key in r]
+        if vals:
+            med[key] = float(np.median(vals))
+            med[key + "_min"], med[key + "_max"] = float(min(vals)), float(max(vals))
+    nf = [r["sphkit_no_files"]["wall_s"] for r in rows if "sphkit_no_files" in r]
+    if nf:
+        med["sphkit_no_files_s"] = float(np.median(nf))
+    return med
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--swift", help="SWIFT binary (Minimal SPH, cubic spline, gamma 5/3); "
@@ -253,9 +290,14 @@ def main(argv=None) -> int:
                     help="collision: a scene parameter (repeatable)")
     ap.add_argument("--impact-set", action="append", default=[], metavar="KEY=VALUE",
                     help="impact: an earth-impact parameter (repeatable)")
+    ap.add_argument("--repeat", type=int, default=1, metavar="K",
+                    help="sedov, collision, impact: run each K times in a row and print "
+                    "the medians (default 1)")
     ap.add_argument("--work", help="folder for the runs (default: a temporary one, removed)")
     ap.add_argument("--json", help="write the rows here")
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error(f"--repeat {args.repeat}: expected a whole number >= 1")
     swift = find_swift(args.swift, "SWIFT")
     if swift is None and set(args.only) == {"impact"}:
         swift = find_swift(args.swift_planetary, "SWIFT_PLANETARY")
@@ -273,8 +315,8 @@ def main(argv=None) -> int:
         if "sphere" in args.only:
             rows += bench_sphere(swift, args, work)
         if "sedov" in args.only:
-            rows.append(bench_scene(swift, "sedov", {"dim": 3, "n": args.sedov_n}, cores,
-                                    work, gravity=False, bare=True))
+            rows += repeated(args.repeat, swift, "sedov", {"dim": 3, "n": args.sedov_n}, cores,
+                             work, gravity=False, bare=True)
         if "collision" in args.only:
             coll = find_swift(args.swift_collision, "SWIFT_COLLISION")
             if coll is None:
@@ -282,8 +324,8 @@ def main(argv=None) -> int:
                       "--swift-collision PATH or set $SWIFT_COLLISION); skipped")
             else:
                 sets = dict(s.split("=", 1) for s in args.collision_set)
-                rows.append(bench_scene(coll, "planet-collision", sets, cores, work,
-                                        gravity=True, bare=True))
+                rows += repeated(args.repeat, coll, "planet-collision", sets, cores, work,
+                                 gravity=True, bare=True)
         if "impact" in args.only:
             plan = find_swift(args.swift_planetary, "SWIFT_PLANETARY")
             if plan is None:
@@ -292,8 +334,8 @@ def main(argv=None) -> int:
                       "set $SWIFT_PLANETARY); skipped")
             else:
                 sets = dict(s.split("=", 1) for s in args.impact_set)
-                rows.append(bench_scene(plan, "earth-impact", sets, cores, work,
-                                        gravity=True))
+                rows += repeated(args.repeat, plan, "earth-impact", sets, cores, work,
+                                 gravity=True)
     finally:
         if not args.work:
             shutil.rmtree(work, ignore_errors=True)
