@@ -955,8 +955,10 @@ def _compiled():
         _row_alone = ser(_row_alone)
         _buffers = ser(_buffers)
         # the search (sphkit._threads, over leaf ranges) and the 3D
-        # search's transposition (over chunks of particles) are threaded; the
-        # O(N) helpers run serially, which costs milliseconds at 10^6 particles
+        # search's transposition (over chunks of particles) are threaded, and so
+        # are the wrap and the partners' marks from 20 000 particles
+        # (sphkit._threads.threads_for); the other O(N) helpers run serially,
+        # which costs milliseconds at 10^6 particles
         _K = types.SimpleNamespace(keys=ser(_morton_keys), boxes=ser(_leaf_boxes),
                                    mark=thr(_mark_partners),
                                    wrap=thr(_wrap_inside),
