@@ -89,8 +89,10 @@ def set_threads(n: int | None) -> None:
 
 
 #: the O(N) passes over particles (drift, wrap, reordering) run on one thread
-#: below this many particles: at 1200 such a pass is a few microseconds, less
-#: than handing chunks to the pool costs
+#: below this many particles: the threshold of the engine's per-particle force
+#: table (``sphkit.engine.TABLE_SERIAL_BELOW``, measured there), whose pass is
+#: of the same kind; at 1200 particles such a pass takes microseconds, less
+#: than handing chunks to the pool (not measured pass by pass)
 ROWS_SERIAL_BELOW = 20_000
 
 

@@ -309,8 +309,9 @@ def _fused_loop(kinds, Cs, h, vsig, a, u, dudt, movable, dt_max, dt, which):
     its temporary arrays: each constraint's expression in numpy's order of
     operations (the same numbers to the bit), the minimum taken the same
     way, in one loop per constraint that the compiler vectorises (the
-    square roots and divisions are most of the cost; 2.4 -> ~0.6 ms at
-    110 592 particles). Returns whether any value was NaN (the caller then
+    square roots and divisions are most of the cost: at 110 592 particles
+    the numpy path took ~2.4 ms, this loop ~0.6 ms, ~1 ms with its fresh
+    output arrays). Returns whether any value was NaN (the caller then
     takes the numpy path, which raises with the particles named)."""
     nan = False
     n = h.shape[0]
@@ -365,27 +366,40 @@ def _fused_loop(kinds, Cs, h, vsig, a, u, dudt, movable, dt_max, dt, which):
 
 def _fused_per_particle(policy, state, movable):
     """``(dt, which)`` of :meth:`TimestepPolicy.per_particle` in one compiled
-    pass where every constraint is a built-in one of :data:`_FUSED` and numba
-    is already loaded (a compiled run's individual time steps: ~25 passes
-    over N arrays in numpy); None elsewhere, or where a value is NaN."""
+    pass where every constraint is a built-in one of :data:`_FUSED`, the
+    state's arrays are float64 of the usual shapes (1 to 3 dimensions) and
+    numba is already loaded (a compiled run's individual time steps: ~25
+    passes over N arrays in numpy); None elsewhere, or where a value is NaN
+    (the numpy path then gives the answer, or the error)."""
     import sys
 
     global _FUSED_KERNEL
     kinds = [_FUSED.get(type(c)) for c in policy.constraints]
     if None in kinds or "numba" not in sys.modules:
         return None
-    h = np.asarray(state.h, dtype=float)
-    n = h.shape[0]
-    need_v = 0 in kinds
-    need_a = 1 in kinds
-    need_u = 2 in kinds
-    vsig = np.ascontiguousarray(state.vsig, dtype=float) if need_v else h
-    a = np.ascontiguousarray(state.a, dtype=float) if need_a else np.zeros((n, 1))
-    u = np.ascontiguousarray(state.u, dtype=float) if need_u else h
-    dudt = np.ascontiguousarray(state.dudt, dtype=float) if need_u else h
-    if a.ndim != 2 or a.shape[0] != n or vsig.shape != (n,) or u.shape != (n,) \
-            or dudt.shape != (n,):
+    # float64 arrays of the expected shapes only (numpy computes other dtypes
+    # in their own precision, and broadcasts or refuses other shapes)
+    h = state.h
+    need = [h]
+    if 0 in kinds:
+        need.append(state.vsig)
+    if 2 in kinds:
+        need += [state.u, state.dudt]
+    a = state.a if 1 in kinds else None
+    if not all(isinstance(q, np.ndarray) and q.dtype == np.float64 for q in need + [a]
+               if q is not None):
         return None
+    n = h.shape[0]
+    if any(q.shape != (n,) for q in need) or (a is not None and (
+            a.ndim != 2 or a.shape[0] != n or a.shape[1] not in (1, 2, 3))):
+        return None
+    if movable is not None and np.shape(movable) != (n,):
+        return None
+    h = np.ascontiguousarray(h)
+    vsig = np.ascontiguousarray(state.vsig) if 0 in kinds else h
+    a = np.ascontiguousarray(a) if a is not None else np.zeros((n, 1))
+    u = np.ascontiguousarray(state.u) if 2 in kinds else h
+    dudt = np.ascontiguousarray(state.dudt) if 2 in kinds else h
     if _FUSED_KERNEL is None:
         import numba
 
@@ -394,8 +408,8 @@ def _fused_per_particle(policy, state, movable):
     dt = np.empty(n)
     which = np.empty(n, dtype=np.int64)
     Cs = np.array([float(c.C) for c in policy.constraints])
-    if _FUSED_KERNEL(np.array(kinds, dtype=np.int64), Cs, np.ascontiguousarray(h), vsig, a,
-                     u, dudt, mov, float(policy.dt_max), dt, which):
+    if _FUSED_KERNEL(np.array(kinds, dtype=np.int64), Cs, h, vsig, a, u, dudt, mov,
+                     float(policy.dt_max), dt, which):
         return None
     return dt, which
 

@@ -178,8 +178,19 @@ def test_threaded_passes_are_the_serial_ones_to_the_bit():
     one, two = _both_thread_counts(everything)
     for k, (p, q) in enumerate(zip(one, two)):
         assert p.shape == q.shape and np.array_equal(p.view(np.uint8), q.view(np.uint8)), k
-    assert np.array_equal(one[1], box.wrap(out_of_box))
+    # and each is what numpy gives (no chunk left unwritten on both sides alike)
+    assert np.array_equal(bits(one[0]), bits(box.wrap(x)))
+    assert np.array_equal(bits(one[1]), bits(box.wrap(out_of_box)))
     assert np.array_equal(one[2], x[order]) and np.array_equal(one[3][order], x)
+    ref = bins._drift(_Sim(False), x, vh, uh, wh, a, du, dw, ti_beg, ti_end, int(ti_end.max()),
+                      3.7e-4, 1.0 / (1 << 40))
+    ref += bins._predicted(_Sim(False), rho, h, rate, ti_ev, 1 << 30, 1e-9, True, 3)
+    for k, r in enumerate(ref):
+        assert np.array_equal(bits(one[4 + k]), bits(r)), k
+    want = set(rs.tolist())
+    for i in rs:
+        want |= set(lists.nbr[lists.offsets[i]:lists.offsets[i + 1]].tolist())
+    assert np.array_equal(one[-1], np.array(sorted(want)))
 
 
 # ------------------------------------------------------ the individual steps' dt
@@ -189,10 +200,35 @@ def _dt_state(rng, n, dim):
     st = types.SimpleNamespace(h=rng.uniform(0.01, 1, n), vsig=rng.uniform(0, 3, n),
                                a=rng.normal(size=(n, dim)) * 10.0 ** rng.uniform(-3, 3, (n, 1)),
                                u=rng.uniform(0, 2, n), dudt=rng.normal(size=n))
-    st.vsig[::97] = 0.0           # unconstrained: inf
+    st.vsig[::97] = 0.0           # unconstrained by one constraint or another: inf
     st.a[::89] = 0.0
     st.dudt[::83] = 0.0
+    st.vsig[5] = 0.0              # by none: dt_max, constraint -1
+    st.a[5] = 0.0
+    st.dudt[5] = 1.0
+    # a tie: CFL(0.2) gives 0.2 * 0.3 / 1, the energy criterion 0.3 * 0.2 / 1
+    st.h[6], st.vsig[6], st.a[6], st.u[6], st.dudt[6] = 0.3, 1.0, 0.0, 0.2, -1.0
     return st
+
+
+def _numpy_dt(pol, st, mov):
+    """The constraints' own numpy expressions, the force criterion's |a| by
+    np.einsum as it was, and the policy's minimum, written out here."""
+    from sphkit import timestep as ts
+
+    n = st.h.size
+    dt, which = np.full(n, float(pol.dt_max)), np.full(n, -1)
+    for k, c in enumerate(pol.constraints):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if isinstance(c, ts.ForceCriterion):
+                d = c.C * np.sqrt(st.h / np.sqrt(np.einsum("ij,ij->i", st.a, st.a)))
+            else:
+                d = c.per_particle(st)
+        if mov is not None:
+            d = np.where(mov, d, np.inf)
+        less = d < dt
+        dt[less], which[less] = d[less], k
+    return dt, which
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
@@ -220,8 +256,12 @@ def test_per_particle_dt_in_one_pass_is_numpys_to_the_bit(dim, monkeypatch):
                     want = pol.per_particle(st, mov)
                 assert np.array_equal(bits(got[0]), bits(want[0]))
                 assert np.array_equal(got[1], want[1])
-                # the cases reached: a particle bound by no constraint, and constraints
-                assert (got[1] == -1).any() and (got[1] >= 0).any()
+                ref = _numpy_dt(pol, st, mov)
+                assert np.array_equal(bits(got[0]), bits(ref[0]))
+                assert np.array_equal(got[1], ref[1])
+                assert got[1][5] == -1 and got[0][5] == dt_max
+                if dt_max == np.inf and len(cons) == 3 and (mov is None or mov[6]):
+                    assert got[0][6] == 0.2 * 0.3 == 0.3 * 0.2 and got[1][6] == 0   # the first
 
 
 def test_per_particle_dt_nan_and_own_constraints_take_the_numpy_path():
@@ -241,7 +281,23 @@ def test_per_particle_dt_nan_and_own_constraints_take_the_numpy_path():
         def per_particle(self, state):
             return 0.5 * super().per_particle(state)
 
+    # a NaN at a frozen particle: the numpy path, which masks it and does not raise
+    frozen = np.ones(500, dtype=bool)
+    frozen[17] = False
+    assert ts._fused_per_particle(pol, st, frozen) is None
+    dt, which = pol.per_particle(st, frozen)
+    assert dt[17] == np.inf and which[17] == -1
+    ref = _numpy_dt(pol, st, frozen)
+    assert np.array_equal(bits(dt), bits(ref[0])) and np.array_equal(which, ref[1])
+    # states the one pass does not take: numpy's arithmetic and errors stand
     st.h[17] = 0.5
+    assert ts._fused_per_particle(pol, st, frozen[:-1]) is None       # the wrong length
+    st32 = type(st)(**{k: np.asarray(v, dtype=np.float32) for k, v in vars(st).items()})
+    assert ts._fused_per_particle(pol, st32, None) is None            # float32
+    st4 = type(st)(**vars(st))
+    st4.a = np.zeros((500, 4))
+    assert ts._fused_per_particle(pol, st4, None) is None             # 4 dimensions
+    assert ts._fused_per_particle(pol, st, None) is not None
     own = ts.TimestepPolicy(constraints=[Half(), ts.ForceCriterion()])
     assert ts._fused_per_particle(own, st, None) is None      # not a built-in: numpy's
     dt, which = own.per_particle(st)
