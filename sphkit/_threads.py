@@ -88,11 +88,11 @@ def set_threads(n: int | None) -> None:
     _wanted = None if n is None else int(n)
 
 
-#: the O(N) passes over particles (drift, wrap, reordering) run on one thread
-#: below this many particles: the threshold of the engine's per-particle force
-#: table (``sphkit.engine.TABLE_SERIAL_BELOW``, measured there), whose pass is
-#: of the same kind; at 1200 particles such a pass takes microseconds, less
-#: than handing chunks to the pool (not measured pass by pass)
+#: the O(N) passes over particles (the force pass's table, the drift, the
+#: wrap, the reorderings) run on one thread below this many particles: at 1200
+#: the table's pass is ~0.05 ms of work, while handing it to the pool costs
+#: several times that on this project's machine (measured for the table, not
+#: pass by pass for the others, which are of the same kind)
 ROWS_SERIAL_BELOW = 20_000
 
 

@@ -60,9 +60,9 @@ COMPILED_ABOVE = {1: 1000, 2: 200, 3: 200}
 SERIAL_BELOW = 50_000
 
 #: the O(N) pass that fills the force pass's particle table runs on one thread
-#: below this many particles (at 1200 it is ~0.05 ms of work, while handing it
-#: to the pool costs several times that on this project's machine)
-TABLE_SERIAL_BELOW = 20_000
+#: below this many particles, the threshold of every O(N) pass over particles
+#: (:data:`sphkit._threads.ROWS_SERIAL_BELOW`)
+TABLE_SERIAL_BELOW = _threads.ROWS_SERIAL_BELOW
 
 _log = logging.getLogger("sphkit.engine")
 
