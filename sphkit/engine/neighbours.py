@@ -420,8 +420,11 @@ def _rows_pass3(X, Y, Z, R, lo, hi, nl2, leaf_size, rmax, per, L, rows, offsets,
     in increasing j (the candidates come in leaf order; sorted where a leaf
     has several images). A group with fewer than :data:`FEW_ROWS` rows
     searches each on its own (:func:`_row_alone`): there the walk and the
-    copy would cost more than they save. The rows of one leaf test only the
-    copies within reach of that leaf's box and largest radius (one pass over
+    copy would cost more than they save. A group whose box lies the largest
+    radius inside the periodic box's faces walks and copies without image
+    tests (only the direct image can come within reach of it). The rows of
+    one leaf test only the copies within reach of that leaf's box and
+    largest radius (one pass over
     the group's per leaf: on the Sedov states below a group's candidates
     span 230-300 leaves, and a row tests the particles of ~35). On states
     of a Sedov blast at
@@ -441,6 +444,7 @@ def _rows_pass3(X, Y, Z, R, lo, hi, nl2, leaf_size, rmax, per, L, rows, offsets,
     group_done = -1
     um = np.uint64(0)
     multi = False
+    inner = noimg
     few = np.uint64(0)
     SL = np.empty(64, dtype=np.int64)
     nsl = 0
@@ -466,7 +470,19 @@ def _rows_pass3(X, Y, Z, R, lo, hi, nl2, leaf_size, rmax, per, L, rows, offsets,
             # one walk of the tree per group of leaves: the candidates of the
             # group's box, which each row then cuts by its own distance
             me = group
-            cand = _candidates(group, lo, hi, rmax, nl2, per, L, noimg)
+            # a group whose box lies at least the largest radius inside the
+            # faces of the periodic box (the particles' box shifted by L): no
+            # image but the direct one comes within reach of it, so the walk
+            # and the copies need no image test (the same candidates, the same
+            # copies: a blast away from the faces)
+            inner = noimg
+            if not noimg:
+                inner = True
+                for k in range(3):
+                    if per[k] and (lo[1, k] + L[k] - hi[me, k] < rmax[1]
+                                   or lo[me, k] - hi[1, k] + L[k] < rmax[1]):
+                        inner = False
+            cand = _candidates(group, lo, hi, rmax, nl2, per, L, inner)
             nc = cand.shape[0]
             # each candidate's images within reach, found once
             if shifts.shape[0] < 27 * nc:
@@ -478,7 +494,7 @@ def _rows_pass3(X, Y, Z, R, lo, hi, nl2, leaf_size, rmax, per, L, rows, offsets,
             multi = False
             for ci in range(nc):
                 k = 1
-                if not noimg:
+                if not inner:
                     k = _image_shifts_axes(lo, hi, me, nl2 + cand[ci],
                                            max(rmax[me], rmax[nl2 + cand[ci]]), per, L,
                                            shifts[27 * ci:])
@@ -500,7 +516,7 @@ def _rows_pass3(X, Y, Z, R, lo, hi, nl2, leaf_size, rmax, per, L, rows, offsets,
                     e0 = 0.0
                     e1 = 0.0
                     e2 = 0.0
-                    if not noimg:
+                    if not inner:
                         e0 = shifts[27 * ci + im, 0]
                         e1 = shifts[27 * ci + im, 1]
                         e2 = shifts[27 * ci + im, 2]

@@ -204,3 +204,35 @@ def test_passes_over_changing_rows_hold_every_pair():
     eng.forces(v, p, c)
     assert eng._q is None
     assert_lists_hold_every_pair(eng, np.arange(n))
+
+
+def test_rows_search_inside_and_at_the_faces_of_a_periodic_box():
+    """Groups of rows whose box lies the largest radius inside the periodic
+    box's faces skip the image tests; those at the faces test every image.
+    Both give the rows of the full search, entry for entry, and both kinds
+    of group occur here."""
+    from sphkit.engine import neighbours as nb
+    seed = 11
+    rng = np.random.default_rng(seed)
+    n = 20000
+    print(f"seed {seed}, {n} random particles, periodic box [-0.5, 0.5)^3")
+    x = rng.random((n, 3)) - 0.5
+    xs = np.ascontiguousarray(x[nb.morton_order(x)])
+    R = 0.03 * (1 + rng.random(n))
+    R[::997] = 0.1                       # a few large radii set the reach
+    per, L = np.ones(3, dtype=np.bool_), np.ones(3)
+    full = nb.build_lists(xs, R, per, L)
+    rows = np.sort(rng.choice(n, 4000, replace=False))
+    sub = nb.build_lists(xs, R, per, L, rows=rows)
+    for i in rows:
+        assert np.array_equal(full.nbr[full.offsets[i]:full.offsets[i + 1]],
+                              sub.nbr[sub.offsets[i]:sub.offsets[i + 1]]), i
+    # the two kinds of group (3 levels above the leaves) among the rows'
+    k = nb._compiled()
+    nleaf = (n + 15) // 16
+    nl2 = 1 << int(np.ceil(np.log2(nleaf)))
+    lo, hi, rmax = k.boxes(xs, R, 16, nleaf, nl2)
+    groups = np.unique((nl2 + rows // 16) >> nb._row_group_levels(nl2))
+    inner = np.all((lo[1] + L - hi[groups] >= rmax[1]) & (lo[groups] - hi[1] + L >= rmax[1]),
+                   axis=1)
+    assert inner.any() and not inner.all()
