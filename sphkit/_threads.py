@@ -93,14 +93,14 @@ def set_threads(n: int | None) -> None:
 #: the table's pass is ~0.05 ms of work, while handing it to the pool costs
 #: several times that on this project's machine (measured for the table, not
 #: pass by pass for the others, which are of the same kind)
-ROWS_SERIAL_BELOW = 20_000
+PARTICLES_SERIAL_BELOW = 20_000
 
 
 def threads_for(n: int) -> int:
-    """Threads for an O(n) pass over particles: one below :data:`ROWS_SERIAL_BELOW`,
+    """Threads for an O(n) pass over particles: one below :data:`PARTICLES_SERIAL_BELOW`,
     else :func:`threads`. The results are the same either way (each particle's
     values are computed alone)."""
-    return 1 if n < ROWS_SERIAL_BELOW else threads()
+    return 1 if n < PARTICLES_SERIAL_BELOW else threads()
 
 
 def threads() -> int:

@@ -61,8 +61,8 @@ SERIAL_BELOW = 50_000
 
 #: the O(N) pass that fills the force pass's particle table runs on one thread
 #: below this many particles, the threshold of every O(N) pass over particles
-#: (:data:`sphkit._threads.ROWS_SERIAL_BELOW`)
-TABLE_SERIAL_BELOW = _threads.ROWS_SERIAL_BELOW
+#: (:data:`sphkit._threads.PARTICLES_SERIAL_BELOW`)
+TABLE_SERIAL_BELOW = _threads.PARTICLES_SERIAL_BELOW
 
 _log = logging.getLogger("sphkit.engine")
 

@@ -136,8 +136,8 @@ def _both_thread_counts(f):
 def test_passes_over_particles_are_threaded_only_above_the_threshold():
     from sphkit import _threads
 
-    assert _threads.threads_for(_threads.ROWS_SERIAL_BELOW - 1) == 1
-    assert _threads.threads_for(_threads.ROWS_SERIAL_BELOW) == _threads.threads()
+    assert _threads.threads_for(_threads.PARTICLES_SERIAL_BELOW - 1) == 1
+    assert _threads.threads_for(_threads.PARTICLES_SERIAL_BELOW) == _threads.threads()
 
 
 def test_threaded_passes_are_the_serial_ones_to_the_bit():
